@@ -1,0 +1,429 @@
+//! The paper's distributed game (Section III) and its solver, Algorithm 1.
+//!
+//! Robot i builds the game G_i from what it senses: the players are i (index 0 here) and its
+//! sensed neighbours; the obstacles are its sensed obstacle points. Every player `a` has the
+//! cost of Eq. (cost):
+//!
+//! ```text
+//! J_a(x_a, x_-a) = b1 |x_a - g|^2 + b2 sum_n |x_a - z_n|^2 - b3 sum_o |x_a - o|^2,
+//! z_n = x_n + R (p_a - x_n) / |p_a - x_n|
+//! ```
+//!
+//! (the paper prints z_n without the `x_n +`, which is a direction, not a point; see the
+//! README's deviations). z_n is computed from the current position p_a, so J_a is a quadratic
+//! in x_a with the isotropic Hessian 2 h_a I, h_a = b1 + n_a b2 - o_a b3:
+//!
+//! ```text
+//! J_a(p_a + d) = J_a(p_a) + grad_a . d + h_a |d|^2,   grad_a = grad J_a at p_a.
+//! ```
+//!
+//! That closed form makes every best response exact: on the circle |d| = alpha (the paper's
+//! unit action) the minimiser is d = -alpha grad_a / |grad_a|, and on the disk |d| <= alpha it
+//! is the Newton step -grad_a / (2 h_a) clipped to length alpha (when h_a > 0).
+
+use super::{Controller, Decision, Fallback, GameDiagnostics, Observation};
+use crate::geom::Vec2;
+
+/// How a strategy's action is formed from the cost gradient.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActionRule {
+    /// The paper: a = -grad J / |grad J|, so every step has length alpha.
+    Unit,
+    /// The minimiser of J over |x - p| <= alpha: the full step far from the optimum, a
+    /// shorter one near it.
+    Clamped,
+}
+
+/// Parameters of the game controller. Units: metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GameParams {
+    /// Step length alpha of a strategy x = p + alpha a.
+    pub alpha: f64,
+    /// Goal weight beta1.
+    pub beta1: f64,
+    /// Cohesion weight beta2.
+    pub beta2: f64,
+    /// Obstacle weight beta3.
+    pub beta3: f64,
+    /// Ideal interaction distance R.
+    pub ideal_distance: f64,
+    /// Collision distance tau of the strategy constraints.
+    pub tau: f64,
+    /// Sensing distance: which players and obstacles enter a game.
+    pub sensing_distance: f64,
+    /// Convergence tolerance of Algorithm 1 (largest strategy change), m.
+    pub tolerance: f64,
+    /// Iteration bound of Algorithm 1.
+    pub max_iterations: u32,
+    /// Action rule.
+    pub action: ActionRule,
+    /// Directions on each ring of fallback candidates.
+    pub candidate_directions: u32,
+    /// Keep tau from the neighbours' estimated strategies as well as from their positions.
+    pub predictive_constraints: bool,
+}
+
+impl Default for GameParams {
+    fn default() -> Self {
+        Self {
+            alpha: 0.1,
+            beta1: 1.0,
+            beta2: 2.0,
+            beta3: 0.1,
+            ideal_distance: 1.5,
+            tau: 0.6,
+            sensing_distance: 4.0,
+            tolerance: 1e-4,
+            max_iterations: 20,
+            action: ActionRule::Clamped,
+            candidate_directions: 16,
+            predictive_constraints: true,
+        }
+    }
+}
+
+/// The game controller: solves G_i and heads for the chosen strategy within one control
+/// period.
+#[derive(Clone, Debug)]
+pub struct GameController {
+    pub params: GameParams,
+    /// Control period, s: the strategy is reached at velocity (x - p) / period.
+    pub control_period: f64,
+    /// Speed limit of the velocity target, m/s.
+    pub max_speed: f64,
+}
+
+impl Controller for GameController {
+    fn decide(&self, obs: &Observation) -> Decision {
+        let (strategy, diagnostics) = solve(&self.params, obs, false);
+        let mut velocity = (strategy - obs.position) / self.control_period;
+        let speed = velocity.norm();
+        if speed > self.max_speed {
+            velocity *= self.max_speed / speed;
+        }
+        Decision {
+            strategy,
+            velocity,
+            diagnostics,
+        }
+    }
+}
+
+/// Robot i's game, built from its observation. Player 0 is robot i.
+struct Game<'a> {
+    params: &'a GameParams,
+    goal: Vec2,
+    /// Players' (sensed) positions.
+    p: Vec<Vec2>,
+    obstacles: &'a [Vec2],
+    /// For each player, the other players within sensing distance of it (as i sees them).
+    neighbours: Vec<Vec<usize>>,
+    /// For each player, the obstacle points within sensing distance of it.
+    obstacles_of: Vec<Vec<usize>>,
+}
+
+/// One player's best response.
+struct Response {
+    strategy: Vec2,
+    fallback: Fallback,
+    /// Constraints the gradient step broke.
+    broken: u32,
+}
+
+impl<'a> Game<'a> {
+    fn new(params: &'a GameParams, obs: &'a Observation) -> Self {
+        let mut p = Vec::with_capacity(obs.neighbours.len() + 1);
+        p.push(obs.position);
+        p.extend_from_slice(&obs.neighbours);
+        let s2 = params.sensing_distance * params.sensing_distance;
+        let n = p.len();
+        let mut neighbours = Vec::with_capacity(n);
+        let mut obstacles_of = Vec::with_capacity(n);
+        for a in 0..n {
+            if a == 0 {
+                // Robot i plays against everything it sensed.
+                neighbours.push((1..n).collect());
+                obstacles_of.push((0..obs.obstacles.len()).collect());
+            } else {
+                neighbours.push(
+                    (0..n)
+                        .filter(|&b| b != a && (p[a] - p[b]).norm_squared() <= s2)
+                        .collect(),
+                );
+                obstacles_of.push(
+                    (0..obs.obstacles.len())
+                        .filter(|&k| (p[a] - obs.obstacles[k]).norm_squared() <= s2)
+                        .collect(),
+                );
+            }
+        }
+        Self {
+            params,
+            goal: obs.goal,
+            p,
+            obstacles: &obs.obstacles,
+            neighbours,
+            obstacles_of,
+        }
+    }
+
+    /// Curvature h_a: J_a(p_a + d) = J_a(p_a) + grad . d + h_a |d|^2.
+    fn curvature(&self, a: usize) -> f64 {
+        let pr = self.params;
+        pr.beta1 + pr.beta2 * self.neighbours[a].len() as f64
+            - pr.beta3 * self.obstacles_of[a].len() as f64
+    }
+
+    /// Cohesion target z for player `a` with respect to neighbour strategy `xb`: the point
+    /// at distance R from `xb` on the axis towards `p_a`.
+    fn cohesion_target(&self, a: usize, b: usize, xb: Vec2) -> Vec2 {
+        let u = self.p[a] - xb;
+        let n = u.norm();
+        let dir = if n > 1e-9 {
+            u / n
+        } else {
+            let w = self.p[a] - self.p[b];
+            let m = w.norm();
+            if m > 1e-9 {
+                w / m
+            } else {
+                // Coincident: any fixed direction keeps the cost finite.
+                Vec2::new(1.0, 0.0)
+            }
+        };
+        xb + dir * self.params.ideal_distance
+    }
+
+    /// Gradient of J_a at the point y, given all strategies x.
+    fn gradient_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> Vec2 {
+        let pr = self.params;
+        let mut g = (y - self.goal) * (2.0 * pr.beta1);
+        if pr.beta2 != 0.0 {
+            for &b in &self.neighbours[a] {
+                g += (y - self.cohesion_target(a, b, x[b])) * (2.0 * pr.beta2);
+            }
+        }
+        if pr.beta3 != 0.0 {
+            for &k in &self.obstacles_of[a] {
+                g -= (y - self.obstacles[k]) * (2.0 * pr.beta3);
+            }
+        }
+        g
+    }
+
+    /// Largest amount by which `y` breaks player a's constraints (0 when feasible), and
+    /// how many it breaks.
+    fn violation(&self, a: usize, y: Vec2, x: &[Vec2]) -> (f64, u32) {
+        let tau = self.params.tau;
+        let mut worst = 0.0_f64;
+        let mut broken = 0;
+        let mut check = |q: Vec2| {
+            let v = tau - (y - q).norm();
+            if v > 0.0 {
+                worst = worst.max(v);
+                broken += 1;
+            }
+        };
+        for b in 0..self.p.len() {
+            if b != a {
+                check(self.p[b]);
+                if self.params.predictive_constraints && x[b] != self.p[b] {
+                    check(x[b]);
+                }
+            }
+        }
+        for &k in &self.obstacles_of[a] {
+            check(self.obstacles[k]);
+        }
+        (worst, broken)
+    }
+
+    /// Player a's best response to the strategies x of the others.
+    fn best_response(&self, a: usize, x: &[Vec2]) -> Response {
+        let pr = self.params;
+        let pa = self.p[a];
+        let grad = self.gradient_at(a, pa, x);
+        let h = self.curvature(a);
+        let gn = grad.norm();
+        let step = if gn <= 1e-12 || !gn.is_finite() {
+            Vec2::zeros()
+        } else {
+            match pr.action {
+                ActionRule::Unit => grad * (-pr.alpha / gn),
+                ActionRule::Clamped => {
+                    if h > 0.0 && gn / (2.0 * h) <= pr.alpha {
+                        grad * (-1.0 / (2.0 * h))
+                    } else {
+                        grad * (-pr.alpha / gn)
+                    }
+                }
+            }
+        };
+        let preferred = pa + step;
+        let (v, broken) = self.violation(a, preferred, x);
+        if v == 0.0 {
+            return Response {
+                strategy: preferred,
+                fallback: Fallback::None,
+                broken: 0,
+            };
+        }
+        // The least-cost feasible candidate: rings at alpha and alpha/2, and staying put.
+        let cost = |d: Vec2| grad.dot(&d) + h * d.norm_squared();
+        let k = pr.candidate_directions.max(1);
+        let base = if gn > 1e-12 {
+            (-grad.y).atan2(-grad.x)
+        } else {
+            0.0
+        };
+        let mut best: Option<(Vec2, f64)> = None;
+        let mut least_bad: (Vec2, f64, f64) = (pa, f64::INFINITY, f64::INFINITY);
+        let mut consider = |d: Vec2| {
+            let y = pa + d;
+            let (v, _) = self.violation(a, y, x);
+            let c = cost(d);
+            if v == 0.0 {
+                if best.is_none_or(|(_, bc)| c < bc) {
+                    best = Some((y, c));
+                }
+            } else if v < least_bad.1 || (v == least_bad.1 && c < least_bad.2) {
+                least_bad = (y, v, c);
+            }
+        };
+        consider(Vec2::zeros());
+        for len in [pr.alpha, pr.alpha * 0.5] {
+            for j in 0..k {
+                let ang = base + std::f64::consts::TAU * j as f64 / k as f64;
+                consider(Vec2::new(ang.cos(), ang.sin()) * len);
+            }
+        }
+        match best {
+            Some((y, _)) => Response {
+                strategy: y,
+                fallback: Fallback::Ring,
+                broken,
+            },
+            None => Response {
+                strategy: least_bad.0,
+                fallback: Fallback::Escape,
+                broken,
+            },
+        }
+    }
+
+    /// J_a(y) straight from Eq. (cost), given all strategies x.
+    fn cost_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> f64 {
+        let pr = self.params;
+        let mut j = pr.beta1 * (y - self.goal).norm_squared();
+        for &b in &self.neighbours[a] {
+            j += pr.beta2 * (y - self.cohesion_target(a, b, x[b])).norm_squared();
+        }
+        for &k in &self.obstacles_of[a] {
+            j -= pr.beta3 * (y - self.obstacles[k]).norm_squared();
+        }
+        j
+    }
+
+    /// max_a |grad_a J_a| at the strategies x.
+    fn residual(&self, x: &[Vec2]) -> f64 {
+        (0..self.p.len())
+            .map(|a| self.gradient_at(a, x[a], x).norm())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Runs Algorithm 1 for the robot whose observation is `obs`: returns its strategy x_i and
+/// the game's diagnostics. With `trace`, the Nash residual after every iteration is kept.
+pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, GameDiagnostics) {
+    let game = Game::new(params, obs);
+    let n = game.p.len();
+    // Initialise every strategy with a zero action: x = p.
+    let mut x = game.p.clone();
+    let mut next = x.clone();
+    let mut diag = GameDiagnostics {
+        players: n as u32,
+        obstacles: obs.obstacles.len() as u32,
+        stable: (0..n).all(|a| game.curvature(a) >= 0.0),
+        ..Default::default()
+    };
+    for it in 1..=params.max_iterations {
+        // Estimate the neighbours' strategies from i's view, each a best response to the
+        // previous iteration's strategies ...
+        for b in 1..n {
+            next[b] = game.best_response(b, &x).strategy;
+        }
+        // ... then update i's own against those estimates.
+        let own = game.best_response(0, &next);
+        next[0] = own.strategy;
+        diag.active_constraints = own.broken;
+        diag.fallback = own.fallback;
+        let change = x
+            .iter()
+            .zip(&next)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        std::mem::swap(&mut x, &mut next);
+        diag.iterations = it;
+        if trace {
+            diag.residual_trace.push(game.residual(&x));
+        }
+        if change < params.tolerance {
+            diag.converged = true;
+            break;
+        }
+    }
+    diag.nash_residual = game.residual(&x);
+    (x[0], diag)
+}
+
+/// Robot i's cost J_i(y, x_-i) of Eq. (cost) in the game built from `obs`, with the
+/// neighbours' strategies `neighbour_strategies` (one per sensed neighbour, in order).
+pub fn own_cost(params: &GameParams, obs: &Observation, y: Vec2, neighbour_strategies: &[Vec2]) -> f64 {
+    let game = Game::new(params, obs);
+    let x = strategies(obs, neighbour_strategies);
+    game.cost_at(0, y, &x)
+}
+
+/// The analytic gradient of [`own_cost`] with respect to y.
+pub fn own_gradient(
+    params: &GameParams,
+    obs: &Observation,
+    y: Vec2,
+    neighbour_strategies: &[Vec2],
+) -> Vec2 {
+    let game = Game::new(params, obs);
+    let x = strategies(obs, neighbour_strategies);
+    game.gradient_at(0, y, &x)
+}
+
+fn strategies(obs: &Observation, neighbour_strategies: &[Vec2]) -> Vec<Vec2> {
+    assert_eq!(neighbour_strategies.len(), obs.neighbours.len());
+    let mut x = vec![obs.position];
+    x.extend_from_slice(neighbour_strategies);
+    x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::v2;
+
+    #[test]
+    fn closed_form_cost_matches_gradient_model() {
+        // J(p + d) - J(p) = grad . d + h |d|^2 exactly, for a concrete game.
+        let params = GameParams::default();
+        let obs = Observation {
+            position: v2(0.0, 0.0),
+            neighbours: vec![v2(1.0, 0.2), v2(-0.5, 1.1)],
+            obstacles: vec![v2(2.0, -1.0)],
+            goal: v2(10.0, 3.0),
+        };
+        let g = Game::new(&params, &obs);
+        let x = g.p.clone();
+        let grad = g.gradient_at(0, g.p[0], &x);
+        let grad2 = g.gradient_at(0, g.p[0] + v2(0.3, -0.2), &x);
+        // Gradient is affine with slope 2h.
+        let h = g.curvature(0);
+        assert!((grad2 - grad - v2(0.3, -0.2) * (2.0 * h)).norm() < 1e-9);
+    }
+}

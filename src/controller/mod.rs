@@ -1,0 +1,77 @@
+//! Controllers: plain data in, a velocity target and diagnostics out.
+//!
+//! This module imports neither rapier nor rerun: a controller sees only its own
+//! [`Observation`] and is unit-tested without physics.
+
+pub mod game;
+
+use crate::geom::Vec2;
+
+/// What one robot knows when it decides: its own state, what it senses, the goal.
+#[derive(Clone, Debug, Default)]
+pub struct Observation {
+    /// Own position, m.
+    pub position: Vec2,
+    /// Sensed positions of the neighbours within sensing distance.
+    pub neighbours: Vec<Vec2>,
+    /// Sensed obstacle points within sensing distance: each obstacle's nearest boundary point.
+    pub obstacles: Vec<Vec2>,
+    /// The team's goal (known to every robot).
+    pub goal: Vec2,
+}
+
+/// Why the chosen strategy is not the plain gradient step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Fallback {
+    /// The gradient step was feasible.
+    #[default]
+    None,
+    /// The gradient step broke a constraint; the least-cost feasible candidate was taken
+    /// (possibly staying put).
+    Ring,
+    /// No candidate was feasible (the robot already stood within tau of something): the
+    /// candidate that breaks the constraints least was taken.
+    Escape,
+}
+
+/// Diagnostics of one robot's game at one control step.
+#[derive(Clone, Debug, Default)]
+pub struct GameDiagnostics {
+    /// Players in the game (the robot and its sensed neighbours): N'.
+    pub players: u32,
+    /// Obstacle points in the game: O.
+    pub obstacles: u32,
+    /// Iterations of Algorithm 1's loop.
+    pub iterations: u32,
+    /// Whether the strategies stopped changing by less than the tolerance within the bound.
+    pub converged: bool,
+    /// max over the game's players of |grad_i J_i| at the final strategies (before
+    /// normalisation).
+    pub nash_residual: f64,
+    /// Constraints the main player's gradient step broke at the final iteration.
+    pub active_constraints: u32,
+    /// How the main player's strategy was chosen.
+    pub fallback: Fallback,
+    /// Whether the paper's stability condition (second derivative of every player's cost
+    /// non-negative: beta1 + n beta2 - o beta3 >= 0) held for every player of the game.
+    pub stable: bool,
+    /// Nash residual after each iteration (only when tracing was asked for).
+    pub residual_trace: Vec<f64>,
+}
+
+/// A controller's answer for one robot.
+#[derive(Clone, Debug, Default)]
+pub struct Decision {
+    /// The chosen strategy x_i: the point the robot heads for this control step.
+    pub strategy: Vec2,
+    /// Velocity target handed to the actuator, m/s (|v| <= max speed).
+    pub velocity: Vec2,
+    /// The game's diagnostics.
+    pub diagnostics: GameDiagnostics,
+}
+
+/// The one interface every method implements.
+pub trait Controller: Send + Sync {
+    /// Decides one robot's velocity target from its observation.
+    fn decide(&self, obs: &Observation) -> Decision;
+}

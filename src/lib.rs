@@ -1,0 +1,67 @@
+//! gamenav: a physics-backed testbed for decentralized, communication-free multi-robot
+//! navigation through distributed games (Reily, Mott, Zhang).
+//!
+//! The step reads straight through:
+//! world file --[`world::load`]--> [`world::World`] --[`sim::Simulation::new`]--> run;
+//! each control step: [`sensing`] -> [`controller`] -> [`physics`] -> [`metrics`] ->
+//! observers ([`record::Recorder`], [`summary::Summary`]).
+
+pub mod controller;
+pub mod geom;
+pub mod metrics;
+pub mod physics;
+pub mod record;
+pub mod sensing;
+pub mod sim;
+pub mod summary;
+pub mod world;
+
+use std::path::Path;
+use std::time::Instant;
+
+use sim::{Observer, Simulation};
+use summary::Summary;
+use world::World;
+
+/// Runs `world` for up to `max_steps` control steps (its own limit when `None`), recording
+/// to `recording` when given (written to a temporary file and renamed into place at the end;
+/// removed on failure). Returns the run's summary.
+pub fn run_world(
+    world: World,
+    max_steps: Option<u64>,
+    recording: Option<&Path>,
+    extra: &mut [&mut dyn Observer],
+) -> anyhow::Result<Summary> {
+    let steps = max_steps.unwrap_or(world.max_steps);
+    let mut recorder = match recording {
+        Some(path) => Some(record::Recorder::create(path, &world, record::DEFAULT_TRAIL)?),
+        None => None,
+    };
+    let mut summary = Summary::default();
+    let start = Instant::now();
+    let mut sim = Simulation::new(world);
+    let result = {
+        let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(extra.len() + 2);
+        observers.push(&mut summary);
+        if let Some(r) = recorder.as_mut() {
+            observers.push(r);
+        }
+        for e in extra.iter_mut() {
+            observers.push(&mut **e);
+        }
+        sim.run(steps, &mut observers)
+    };
+    summary.wall_time = start.elapsed().as_secs_f64();
+    match (result, recorder) {
+        (Ok(()), Some(r)) => {
+            r.finish()?;
+        }
+        (Err(e), Some(r)) => {
+            r.abandon();
+            return Err(e);
+        }
+        (Err(e), None) => return Err(e),
+        (Ok(()), None) => {}
+    }
+    Ok(summary)
+}

@@ -1,0 +1,289 @@
+//! The one module that owns rerun: a recorder fed finished frames.
+//!
+//! Layout of a recording (entity paths):
+//! - `world/robots`: disks of the robots' true radius, one colour per robot;
+//!   `world/velocities` arrows; `world/trails` the recent path of each robot;
+//! - `world/goal` (and `world/goal/threshold`, the circle of radius T); a moving goal's
+//!   `world/waypoints` (static); `world/obstacles/points` and `world/obstacles/areas` (static);
+//! - `metrics/...`: every metric as a scalar series.
+//!
+//! Timelines: `step` (control steps) and `sim_time` (simulated seconds). The world is drawn
+//! with y up: `world` carries a static flip of the y axis, since Rerun's 2D views put y down.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use rerun::blueprint::{Blueprint, Grid, Horizontal, Spatial2DView, TimeSeriesView};
+
+use crate::geom::{Shape, Vec2, circle};
+use crate::sim::{Frame, Observer};
+use crate::world::{Goal, World};
+
+/// How many past frames a trail shows.
+pub const DEFAULT_TRAIL: usize = 60;
+
+/// Streams a run into an `.rrd` file, written beside the target and renamed into place by
+/// [`Recorder::finish`].
+pub struct Recorder {
+    rec: rerun::RecordingStream,
+    tmp: PathBuf,
+    dest: PathBuf,
+    trail: VecDeque<Vec<[f32; 2]>>,
+    trail_len: usize,
+    colors: Vec<rerun::Color>,
+    radius: f32,
+    has_obstacles: bool,
+}
+
+fn p(v: Vec2) -> [f32; 2] {
+    [v.x as f32, v.y as f32]
+}
+
+/// A distinct colour per robot (golden-ratio hues).
+pub fn robot_color(i: usize) -> rerun::Color {
+    let h = (i as f64 * 0.618_033_988_75).fract() * 6.0;
+    let (s, v) = (0.65, 0.9);
+    let c = v * s;
+    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
+    let (r, g, b) = match h as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    let to = |u: f64| ((u + m) * 255.0).round() as u8;
+    rerun::Color::from_rgb(to(r), to(g), to(b))
+}
+
+/// The Viewer layout: the world beside the metric plots.
+pub fn blueprint() -> Blueprint {
+    let plot = |title: &str, origin: &str| TimeSeriesView::new(title).with_origin(origin).into();
+    Blueprint::new(
+        Horizontal::new([
+            Spatial2DView::new("World")
+                .with_origin("/")
+                .with_contents(["+ /world/**"])
+                .into(),
+            Grid::new([
+                plot("Cohesion: mean pairwise distance (m)", "/metrics/cohesion"),
+                plot("Connectivity: 100·λ2/N (%)", "/metrics/connectivity"),
+                plot("Nearest obstacle (m)", "/metrics/nearest_obstacle"),
+                plot("Distance to goal (m)", "/metrics/distance_to_goal"),
+                plot("Contacts (pairs)", "/metrics/contacts"),
+                plot("Game iterations", "/metrics/game"),
+            ])
+            .with_grid_columns(2)
+            .into(),
+        ])
+        .with_column_shares([0.55, 0.45]),
+    )
+}
+
+/// The temporary path a recording is written to before it is renamed to `dest`.
+pub fn temp_path(dest: &Path) -> PathBuf {
+    let name = dest
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording.rrd".into());
+    dest.with_file_name(format!(".{name}.{}.partial", std::process::id()))
+}
+
+impl Recorder {
+    /// Opens the temporary file beside `dest` and logs the static parts of `world`.
+    pub fn create(dest: &Path, world: &World, trail_len: usize) -> anyhow::Result<Self> {
+        let tmp = temp_path(dest);
+        let rec = rerun::RecordingStreamBuilder::new("gamenav")
+            .with_blueprint(blueprint())
+            .save(&tmp)
+            .with_context(|| format!("cannot write recording {}", tmp.display()))?;
+        let n = world.robot_count();
+        let r = Self {
+            rec,
+            tmp,
+            dest: dest.to_owned(),
+            trail: VecDeque::with_capacity(trail_len + 1),
+            trail_len,
+            colors: (0..n).map(robot_color).collect(),
+            radius: world.team.radius as f32,
+            has_obstacles: !world.obstacles.is_empty(),
+        };
+        if let Err(e) = r.log_static(world) {
+            r.abandon();
+            return Err(e);
+        }
+        Ok(r)
+    }
+
+    fn log_static(&self, world: &World) -> anyhow::Result<()> {
+        let rec = &self.rec;
+        rec.send_recording_name(format!("gamenav: {}", world.name))?;
+        rec.log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))?;
+        let (disks, areas): (Vec<&Shape>, Vec<&Shape>) = world
+            .obstacles
+            .iter()
+            .partition(|o| matches!(o, Shape::Disk { .. }));
+        let blue = rerun::Color::from_rgb(40, 90, 200);
+        if !disks.is_empty() {
+            rec.log_static(
+                "world/obstacles/points",
+                &rerun::Points2D::new(disks.iter().map(|o| p(o.center())))
+                    .with_radii(disks.iter().map(|o| o.bounding_radius() as f32))
+                    .with_colors([blue]),
+            )?;
+        }
+        if !areas.is_empty() {
+            rec.log_static(
+                "world/obstacles/areas",
+                &rerun::LineStrips2D::new(
+                    areas
+                        .iter()
+                        .map(|o| o.outline(4).into_iter().map(p).collect::<Vec<_>>()),
+                )
+                .with_radii([0.06_f32])
+                .with_colors([blue]),
+            )?;
+        }
+        if let Goal::Moving { waypoints, .. } = &world.goal {
+            rec.log_static(
+                "world/waypoints",
+                &rerun::LineStrips2D::new([waypoints.iter().map(|w| p(*w)).collect::<Vec<_>>()])
+                    .with_radii([0.03_f32])
+                    .with_colors([rerun::Color::from_rgb(230, 150, 150)]),
+            )?;
+        }
+        for (path, name) in [
+            ("metrics/cohesion/mean_pairwise_distance", "cohesion"),
+            ("metrics/cohesion/ideal_R", "R"),
+            ("metrics/connectivity", "connectivity"),
+            ("metrics/nearest_obstacle/mean", "mean over robots"),
+            ("metrics/nearest_obstacle/min", "closest robot"),
+            ("metrics/distance_to_goal/centroid", "centroid to goal"),
+            ("metrics/distance_to_goal/threshold_T", "T"),
+            ("metrics/contacts/robot_robot", "robot-robot"),
+            ("metrics/contacts/robot_obstacle", "robot-obstacle"),
+            ("metrics/contacts/started", "started"),
+            ("metrics/game/iterations_mean", "mean"),
+            ("metrics/game/iterations_max", "max"),
+        ] {
+            rec.log_static(path, &rerun::SeriesLines::new().with_names([name]))?;
+        }
+        Ok(())
+    }
+
+    /// Flushes the recording and renames it into place.
+    pub fn finish(self) -> anyhow::Result<PathBuf> {
+        self.rec
+            .flush_blocking()
+            .map_err(|e| anyhow::anyhow!("cannot flush recording {}: {e}", self.tmp.display()))?;
+        let Self { rec, tmp, dest, .. } = self;
+        drop(rec);
+        std::fs::rename(&tmp, &dest).with_context(|| {
+            format!("cannot move recording {} to {}", tmp.display(), dest.display())
+        })?;
+        Ok(dest)
+    }
+
+    /// Drops the recording and deletes its temporary file.
+    pub fn abandon(self) {
+        let Self { rec, tmp, .. } = self;
+        drop(rec);
+        let _ = std::fs::remove_file(tmp);
+    }
+
+    fn scalar(&self, path: &str, x: f64) -> anyhow::Result<()> {
+        if x.is_finite() {
+            self.rec.log(path, &rerun::Scalars::single(x))?;
+        }
+        Ok(())
+    }
+}
+
+impl Observer for Recorder {
+    fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+        let rec = &self.rec;
+        rec.set_time_sequence("step", f.step as i64);
+        rec.set_duration_secs("sim_time", f.time);
+        let pos: Vec<[f32; 2]> = f.positions.iter().map(|v| p(*v)).collect();
+        rec.log(
+            "world/robots",
+            &rerun::Points2D::new(pos.iter().copied())
+                .with_radii([self.radius])
+                .with_colors(self.colors.iter().copied()),
+        )?;
+        rec.log(
+            "world/velocities",
+            &rerun::Arrows2D::from_vectors(f.velocities.iter().map(|v| p(*v)))
+                .with_origins(pos.iter().copied())
+                .with_colors(self.colors.iter().copied()),
+        )?;
+        self.trail.push_back(pos);
+        while self.trail.len() > self.trail_len.max(1) {
+            self.trail.pop_front();
+        }
+        if self.trail_len > 0 {
+            let strips = (0..f.positions.len())
+                .map(|i| self.trail.iter().map(|ps| ps[i]).collect::<Vec<_>>());
+            rec.log(
+                "world/trails",
+                &rerun::LineStrips2D::new(strips)
+                    .with_radii([0.03_f32])
+                    .with_colors(self.colors.iter().copied()),
+            )?;
+        }
+        rec.log(
+            "world/goal",
+            &rerun::Points2D::new([p(f.goal)])
+                .with_radii([0.2_f32])
+                .with_colors([rerun::Color::from_rgb(220, 30, 30)])
+                .with_labels(["goal"]),
+        )?;
+        rec.log(
+            "world/goal/threshold",
+            &rerun::LineStrips2D::new([circle(f.goal, world.reach_threshold, 48)
+                .into_iter()
+                .map(p)
+                .collect::<Vec<_>>()])
+            .with_radii([0.02_f32])
+            .with_colors([rerun::Color::from_rgb(220, 30, 30)]),
+        )?;
+        let m = &f.metrics;
+        self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion)?;
+        self.scalar("metrics/cohesion/ideal_R", world.game.ideal_distance)?;
+        self.scalar("metrics/connectivity", m.connectivity)?;
+        if self.has_obstacles {
+            self.scalar("metrics/nearest_obstacle/mean", m.nearest_obstacle_mean)?;
+            self.scalar("metrics/nearest_obstacle/min", m.nearest_obstacle_min)?;
+        }
+        self.scalar("metrics/distance_to_goal/centroid", m.distance_to_goal)?;
+        self.scalar("metrics/distance_to_goal/threshold_T", world.reach_threshold)?;
+        self.scalar("metrics/reached", if m.reached { 1.0 } else { 0.0 })?;
+        let c = f.contacts;
+        self.scalar("metrics/contacts/robot_robot", c.robot_robot as f64)?;
+        self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64)?;
+        self.scalar("metrics/contacts/started", c.started as f64)?;
+        self.scalar("metrics/contacts/deepest_penetration", c.deepest_penetration)?;
+        if !f.decisions.is_empty() {
+            let n = f.decisions.len() as f64;
+            let it: Vec<u32> = f.decisions.iter().map(|d| d.diagnostics.iterations).collect();
+            self.scalar(
+                "metrics/game/iterations_mean",
+                it.iter().map(|&x| x as f64).sum::<f64>() / n,
+            )?;
+            self.scalar(
+                "metrics/game/iterations_max",
+                it.iter().copied().max().unwrap_or(0) as f64,
+            )?;
+            let residual = f
+                .decisions
+                .iter()
+                .map(|d| d.diagnostics.nash_residual)
+                .fold(0.0, f64::max);
+            self.scalar("metrics/nash_residual_max", residual)?;
+        }
+        Ok(())
+    }
+}

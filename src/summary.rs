@@ -1,0 +1,200 @@
+//! The run summary: an observer that folds every frame into totals and means.
+
+use std::fmt;
+
+use crate::controller::Fallback;
+use crate::metrics::Metrics;
+use crate::sim::{Frame, Observer};
+use crate::world::World;
+
+/// Running means of the metrics over the frames after the initial one.
+#[derive(Clone, Debug, Default)]
+pub struct MetricMeans {
+    pub cohesion: f64,
+    pub connectivity: f64,
+    pub nearest_obstacle_mean: f64,
+    pub nearest_obstacle_min: f64,
+    pub distance_to_goal: f64,
+}
+
+/// Totals of a run.
+#[derive(Clone, Debug, Default)]
+pub struct Summary {
+    pub world: String,
+    pub robots: usize,
+    /// Control steps taken.
+    pub steps: u64,
+    /// Simulated time, s.
+    pub sim_time: f64,
+    /// Wall time, s (filled in by the caller).
+    pub wall_time: f64,
+    /// First step at which the goal was reached.
+    pub reached_step: Option<u64>,
+    pub initial: Metrics,
+    pub last: Metrics,
+    pub means: MetricMeans,
+    /// Sum over steps of the robot-robot pairs in contact in that step.
+    pub robot_robot_contact_steps: u64,
+    /// Sum over steps of the robot-obstacle pairs in contact in that step.
+    pub robot_obstacle_contact_steps: u64,
+    /// Contacts that began.
+    pub contacts_started: u64,
+    /// Deepest penetration seen, m.
+    pub deepest_penetration: f64,
+    /// Games played (robots x steps).
+    pub games: u64,
+    pub iterations_total: u64,
+    pub iterations_max: u32,
+    pub games_converged: u64,
+    pub stability_failures: u64,
+    pub max_nash_residual: f64,
+    /// Games whose gradient step was infeasible (ring fallback or escape).
+    pub constrained_games: u64,
+    /// Games in which no candidate was feasible.
+    pub escapes: u64,
+    /// Largest robot speed seen, m/s.
+    pub max_speed_seen: f64,
+}
+
+impl Summary {
+    /// Mean Algorithm 1 iterations per game.
+    pub fn iterations_mean(&self) -> f64 {
+        if self.games == 0 {
+            0.0
+        } else {
+            self.iterations_total as f64 / self.games as f64
+        }
+    }
+}
+
+impl Observer for Summary {
+    fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+        if f.step == 0 {
+            self.world = world.name.clone();
+            self.robots = f.positions.len();
+            self.initial = f.metrics;
+            self.last = f.metrics;
+            return Ok(());
+        }
+        self.steps = f.step;
+        self.sim_time = f.time;
+        let m = &f.metrics;
+        if m.reached && self.reached_step.is_none() {
+            self.reached_step = Some(f.step);
+        }
+        let k = f.step as f64;
+        let upd = |mean: &mut f64, x: f64| *mean += (x - *mean) / k;
+        upd(&mut self.means.cohesion, m.cohesion);
+        upd(&mut self.means.connectivity, m.connectivity);
+        upd(&mut self.means.nearest_obstacle_mean, m.nearest_obstacle_mean);
+        upd(&mut self.means.nearest_obstacle_min, m.nearest_obstacle_min);
+        upd(&mut self.means.distance_to_goal, m.distance_to_goal);
+        self.last = *m;
+        let c = f.contacts;
+        self.robot_robot_contact_steps += c.robot_robot as u64;
+        self.robot_obstacle_contact_steps += c.robot_obstacle as u64;
+        self.contacts_started += c.started as u64;
+        self.deepest_penetration = self.deepest_penetration.max(c.deepest_penetration);
+        for d in f.decisions {
+            let g = &d.diagnostics;
+            self.games += 1;
+            self.iterations_total += g.iterations as u64;
+            self.iterations_max = self.iterations_max.max(g.iterations);
+            self.games_converged += g.converged as u64;
+            self.stability_failures += (!g.stable) as u64;
+            self.max_nash_residual = self.max_nash_residual.max(g.nash_residual);
+            self.constrained_games += (g.fallback != Fallback::None) as u64;
+            self.escapes += (g.fallback == Fallback::Escape) as u64;
+        }
+        for v in f.velocities {
+            self.max_speed_seen = self.max_speed_seen.max(v.norm());
+        }
+        Ok(())
+    }
+}
+
+fn fmt_dist(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.3}")
+    } else {
+        "n/a (no obstacles)".into()
+    }
+}
+
+impl fmt::Display for Summary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "world            {} ({} robots)", self.world, self.robots)?;
+        writeln!(
+            f,
+            "steps            {} ({:.1} s simulated, {:.2} s wall, {:.1}x real time)",
+            self.steps,
+            self.sim_time,
+            self.wall_time,
+            if self.wall_time > 0.0 {
+                self.sim_time / self.wall_time
+            } else {
+                0.0
+            }
+        )?;
+        match self.reached_step {
+            Some(s) => writeln!(f, "goal             reached at step {s}")?,
+            None => writeln!(f, "goal             not reached")?,
+        }
+        let m = &self.last;
+        let a = &self.means;
+        writeln!(f, "metric                        final        mean")?;
+        writeln!(
+            f,
+            "  cohesion (m)          {:>12.3} {:>11.3}",
+            m.cohesion, a.cohesion
+        )?;
+        writeln!(
+            f,
+            "  connectivity (%)      {:>12.2} {:>11.2}",
+            m.connectivity, a.connectivity
+        )?;
+        writeln!(
+            f,
+            "  nearest obstacle (m)  {:>12} {:>11}   (mean over robots)",
+            fmt_dist(m.nearest_obstacle_mean),
+            fmt_dist(a.nearest_obstacle_mean)
+        )?;
+        writeln!(
+            f,
+            "  nearest obstacle (m)  {:>12} {:>11}   (closest robot)",
+            fmt_dist(m.nearest_obstacle_min),
+            fmt_dist(a.nearest_obstacle_min)
+        )?;
+        writeln!(
+            f,
+            "  distance to goal (m)  {:>12.3} {:>11.3}",
+            m.distance_to_goal, a.distance_to_goal
+        )?;
+        writeln!(
+            f,
+            "contacts         robot-robot {} pair-steps, robot-obstacle {} pair-steps, {} started, deepest penetration {:.4} m",
+            self.robot_robot_contact_steps,
+            self.robot_obstacle_contact_steps,
+            self.contacts_started,
+            self.deepest_penetration
+        )?;
+        writeln!(
+            f,
+            "games            {} played, iterations mean {:.2} max {}, converged {:.1}%, max Nash residual {:.3}",
+            self.games,
+            self.iterations_mean(),
+            self.iterations_max,
+            if self.games > 0 {
+                100.0 * self.games_converged as f64 / self.games as f64
+            } else {
+                0.0
+            },
+            self.max_nash_residual
+        )?;
+        write!(
+            f,
+            "                 stability condition failed in {} games; gradient step infeasible in {} ({} without any feasible strategy)",
+            self.stability_failures, self.constrained_games, self.escapes
+        )
+    }
+}

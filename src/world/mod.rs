@@ -1,0 +1,538 @@
+//! World files: loading (RON), validation, and the checked [`World`] everything downstream uses.
+
+pub mod schema;
+
+use std::path::{Path, PathBuf};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::controller::game::{ActionRule, GameParams};
+use crate::geom::{Shape, Vec2, v2};
+use schema::*;
+
+/// Largest team a world may hold.
+pub const MAX_ROBOTS: usize = 100_000;
+/// Largest step limit a world may ask for.
+pub const MAX_STEPS: u64 = 10_000_000;
+
+/// What went wrong reading a world file.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The file could not be read.
+    #[error("{path}: cannot read world file: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// RON syntax or type error, with its position.
+    #[error("{path}:{line}:{col}: {message}")]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        col: usize,
+        message: String,
+    },
+    /// The file parsed but a value is not acceptable.
+    #[error("{path}: field `{field}`: {message}")]
+    Invalid {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
+}
+
+/// The goal: fixed, or moving along waypoints.
+#[derive(Clone, Debug)]
+pub enum Goal {
+    Fixed(Vec2),
+    Moving { waypoints: Vec<Vec2>, speed: f64 },
+}
+
+impl Goal {
+    /// Goal position at simulated time `t` (s), and whether the goal has finished moving.
+    pub fn at(&self, t: f64) -> (Vec2, bool) {
+        match self {
+            Goal::Fixed(g) => (*g, true),
+            Goal::Moving { waypoints, speed } => {
+                let mut left = speed * t.max(0.0);
+                for w in waypoints.windows(2) {
+                    let seg = w[1] - w[0];
+                    let len = seg.norm();
+                    if left <= len {
+                        let f = if len > 0.0 { left / len } else { 0.0 };
+                        return (w[0] + seg * f, false);
+                    }
+                    left -= len;
+                }
+                (*waypoints.last().unwrap_or(&Vec2::zeros()), true)
+            }
+        }
+    }
+}
+
+/// The robots' physical properties.
+#[derive(Clone, Debug)]
+pub struct Team {
+    /// Start positions, one per robot.
+    pub start: Vec<Vec2>,
+    pub radius: f64,
+    pub mass: f64,
+    pub max_speed: f64,
+    pub max_acceleration: f64,
+}
+
+/// A validated world: every value checked, units SI, angles in radians.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub name: String,
+    pub seed: u64,
+    pub physics_dt: f64,
+    pub control_period: f64,
+    /// Physics steps per control step.
+    pub substeps: u32,
+    pub max_steps: u64,
+    pub stop_at_goal: bool,
+    pub team: Team,
+    pub goal: Goal,
+    pub reach_threshold: f64,
+    pub obstacles: Vec<Shape>,
+    /// Controller name.
+    pub method: String,
+    pub game: GameParams,
+}
+
+/// Controllers a world may name.
+pub const METHODS: &[&str] = &["game"];
+
+/// Reads, parses and validates the world file at `path`.
+pub fn load(path: &Path) -> Result<World, WorldError> {
+    load_with_seed(path, None)
+}
+
+/// Like [`load`], with the file's seed replaced by `seed` when given.
+pub fn load_with_seed(path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
+    let text = std::fs::read(path).map_err(|source| WorldError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let text = String::from_utf8(text).map_err(|e| {
+        let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let s = String::from_utf8_lossy(valid);
+        let line = 1 + s.matches('\n').count();
+        let col = 1 + s.rsplit('\n').next().map_or(0, |l| l.chars().count());
+        WorldError::Parse {
+            path: path.to_owned(),
+            line,
+            col,
+            message: "the file is not UTF-8 text".into(),
+        }
+    })?;
+    parse_with_seed(&text, path, seed)
+}
+
+/// Parses and validates world-file text; `path` names it in errors and gives the default name.
+pub fn parse(text: &str, path: &Path) -> Result<World, WorldError> {
+    parse_with_seed(text, path, None)
+}
+
+fn parse_with_seed(text: &str, path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
+    let mut file: WorldFile = ron::Options::default()
+        .from_str(text)
+        .map_err(|e| WorldError::Parse {
+            path: path.to_owned(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+    if let Some(seed) = seed {
+        file.seed = seed;
+    }
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "world".into());
+    validate(file, &stem).map_err(|(field, message)| WorldError::Invalid {
+        path: path.to_owned(),
+        field,
+        message,
+    })
+}
+
+type Check<T> = Result<T, (String, String)>;
+
+fn bad<T>(field: impl Into<String>, message: impl Into<String>) -> Check<T> {
+    Err((field.into(), message.into()))
+}
+
+fn finite(field: &str, x: f64) -> Check<f64> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        bad(field, format!("must be a finite number, got {x}"))
+    }
+}
+
+fn positive(field: &str, x: f64) -> Check<f64> {
+    finite(field, x)?;
+    if x > 0.0 {
+        Ok(x)
+    } else {
+        bad(field, format!("must be positive, got {x}"))
+    }
+}
+
+fn non_negative(field: &str, x: f64) -> Check<f64> {
+    finite(field, x)?;
+    if x >= 0.0 {
+        Ok(x)
+    } else {
+        bad(field, format!("must be zero or positive, got {x}"))
+    }
+}
+
+fn point(field: &str, p: P2) -> Check<Vec2> {
+    if p.0.is_finite() && p.1.is_finite() {
+        Ok(v2(p.0, p.1))
+    } else {
+        bad(field, format!("must be a finite point, got ({}, {})", p.0, p.1))
+    }
+}
+
+fn count(field: &str, n: u64) -> Check<usize> {
+    if n == 0 {
+        return bad(field, "the team is empty: at least one robot is needed");
+    }
+    if n as usize > MAX_ROBOTS || n > MAX_ROBOTS as u64 {
+        return bad(field, format!("{n} robots: at most {MAX_ROBOTS} are supported"));
+    }
+    Ok(n as usize)
+}
+
+/// Turns a parsed world file into a checked world. Errors name the field and the value.
+pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
+    let s = &f.simulation;
+    let physics_dt = positive("simulation.physics_dt", s.physics_dt)?;
+    let control_period = positive("simulation.control_period", s.control_period)?;
+    let ratio = control_period / physics_dt;
+    let substeps = ratio.round();
+    if (ratio - substeps).abs() > 1e-6 * ratio.max(1.0) || substeps < 1.0 {
+        return bad(
+            "simulation.control_period",
+            format!(
+                "{control_period} s is not a whole multiple of simulation.physics_dt = {physics_dt} s"
+            ),
+        );
+    }
+    if substeps > 10_000.0 {
+        return bad(
+            "simulation.control_period",
+            format!("{substeps} physics steps per control step: at most 10000"),
+        );
+    }
+    if s.max_steps == 0 || s.max_steps > MAX_STEPS {
+        return bad(
+            "simulation.max_steps",
+            format!("must be between 1 and {MAX_STEPS}, got {}", s.max_steps),
+        );
+    }
+
+    let t = &f.team;
+    let radius = positive("team.radius", t.radius)?;
+    let mass = positive("team.mass", t.mass)?;
+    let max_speed = positive("team.max_speed", t.max_speed)?;
+    let max_acceleration = positive("team.max_acceleration", t.max_acceleration)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(f.seed);
+    let start = match &t.start {
+        StartSpec::Grid {
+            count: n,
+            columns,
+            spacing,
+            center,
+            jitter,
+        } => {
+            let n = count("team.start.count", *n)?;
+            if *columns == 0 {
+                return bad("team.start.columns", "must be at least 1, got 0");
+            }
+            let columns = (*columns).min(n as u64) as usize;
+            let spacing = positive("team.start.spacing", *spacing)?;
+            let center = point("team.start.center", *center)?;
+            let jitter = non_negative("team.start.jitter", *jitter)?;
+            let rows = n.div_ceil(columns);
+            let origin = center
+                - v2(
+                    (columns - 1) as f64 * spacing / 2.0,
+                    (rows - 1) as f64 * spacing / 2.0,
+                );
+            (0..n)
+                .map(|k| {
+                    let mut p = origin + v2((k % columns) as f64, (k / columns) as f64) * spacing;
+                    if jitter > 0.0 {
+                        p += v2(
+                            rng.random_range(-jitter..=jitter),
+                            rng.random_range(-jitter..=jitter),
+                        );
+                    }
+                    p
+                })
+                .collect::<Vec<_>>()
+        }
+        StartSpec::Circle {
+            count: n,
+            radius: r,
+            center,
+        } => {
+            let n = count("team.start.count", *n)?;
+            let r = positive("team.start.radius", *r)?;
+            let c = point("team.start.center", *center)?;
+            (0..n)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / n as f64;
+                    c + v2(r * a.cos(), r * a.sin())
+                })
+                .collect()
+        }
+        StartSpec::Positions(ps) => {
+            count("team.start", ps.len() as u64)?;
+            ps.iter()
+                .enumerate()
+                .map(|(k, p)| point(&format!("team.start[{k}]"), *p))
+                .collect::<Check<Vec<_>>>()?
+        }
+    };
+
+    let goal = match &f.goal {
+        GoalSpec::Fixed(g) => Goal::Fixed(point("goal", *g)?),
+        GoalSpec::Moving { waypoints, speed } => {
+            if waypoints.is_empty() {
+                return bad("goal.waypoints", "needs at least one waypoint");
+            }
+            let waypoints = waypoints
+                .iter()
+                .enumerate()
+                .map(|(k, p)| point(&format!("goal.waypoints[{k}]"), *p))
+                .collect::<Check<Vec<_>>>()?;
+            let speed = positive("goal.speed", *speed)?;
+            Goal::Moving { waypoints, speed }
+        }
+    };
+    let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
+
+    let mut obstacles = Vec::with_capacity(f.obstacles.len());
+    for (k, o) in f.obstacles.iter().enumerate() {
+        let field = |name: &str| format!("obstacles[{k}].{name}");
+        let shape = match o {
+            ObstacleSpec::Point { center, radius } => Shape::Disk {
+                center: point(&field("center"), *center)?,
+                radius: positive(&field("radius"), *radius)?,
+            },
+            ObstacleSpec::Square {
+                center,
+                side,
+                angle_deg,
+            } => {
+                let h = positive(&field("side"), *side)? / 2.0;
+                Shape::Rect {
+                    center: point(&field("center"), *center)?,
+                    half_extents: v2(h, h),
+                    angle: finite(&field("angle_deg"), *angle_deg)?.to_radians(),
+                }
+            }
+            ObstacleSpec::Rect {
+                center,
+                width,
+                height,
+                angle_deg,
+            } => Shape::Rect {
+                center: point(&field("center"), *center)?,
+                half_extents: v2(
+                    positive(&field("width"), *width)? / 2.0,
+                    positive(&field("height"), *height)? / 2.0,
+                ),
+                angle: finite(&field("angle_deg"), *angle_deg)?.to_radians(),
+            },
+        };
+        obstacles.push(shape);
+    }
+
+    let c = &f.controller;
+    if !METHODS.contains(&c.method.as_str()) {
+        return bad(
+            "controller.method",
+            format!("unknown method {:?}; known: {}", c.method, METHODS.join(", ")),
+        );
+    }
+    let game = GameParams {
+        alpha: positive("controller.alpha", c.alpha)?,
+        beta1: non_negative("controller.beta1", c.beta1)?,
+        beta2: non_negative("controller.beta2", c.beta2)?,
+        beta3: non_negative("controller.beta3", c.beta3)?,
+        ideal_distance: positive("controller.ideal_distance", c.ideal_distance)?,
+        tau: non_negative("controller.tau", c.tau)?,
+        sensing_distance: positive("controller.sensing_distance", c.sensing_distance)?,
+        tolerance: positive("controller.tolerance", c.tolerance)?,
+        max_iterations: match c.max_iterations {
+            1..=1000 => c.max_iterations as u32,
+            n => return bad("controller.max_iterations", format!("must be 1 to 1000, got {n}")),
+        },
+        action: match c.action {
+            ActionSpec::Unit => ActionRule::Unit,
+            ActionSpec::Clamped => ActionRule::Clamped,
+        },
+        candidate_directions: match c.candidate_directions {
+            4..=360 => c.candidate_directions as u32,
+            n => {
+                return bad(
+                    "controller.candidate_directions",
+                    format!("must be 4 to 360, got {n}"),
+                );
+            }
+        },
+        predictive_constraints: c.predictive_constraints,
+    };
+    if game.sensing_distance <= game.ideal_distance {
+        return bad(
+            "controller.sensing_distance",
+            format!(
+                "{} must exceed controller.ideal_distance = {}: robots at the ideal distance must sense each other",
+                game.sensing_distance, game.ideal_distance
+            ),
+        );
+    }
+
+    // Robots must start apart from each other and outside every obstacle.
+    for (i, p) in start.iter().enumerate() {
+        for (j, q) in start.iter().enumerate().take(i) {
+            let d = (p - q).norm();
+            if d < 2.0 * radius {
+                return bad(
+                    "team.start",
+                    format!(
+                        "robots {j} and {i} overlap at the start: centres {d:.3} m apart, diameter {:.3} m",
+                        2.0 * radius
+                    ),
+                );
+            }
+        }
+        for (k, o) in obstacles.iter().enumerate() {
+            let d = o.signed_distance(*p);
+            if d < radius {
+                return bad(
+                    "team.start",
+                    format!("robot {i} starts inside or touching obstacle {k} (surface {d:.3} m from its centre, radius {radius})"),
+                );
+            }
+        }
+    }
+
+    let name = if f.name.is_empty() {
+        default_name.to_owned()
+    } else {
+        f.name.clone()
+    };
+    Ok(World {
+        name,
+        seed: f.seed,
+        physics_dt,
+        control_period,
+        substeps: substeps as u32,
+        max_steps: s.max_steps,
+        stop_at_goal: s.stop_at_goal,
+        team: Team {
+            start,
+            radius,
+            mass,
+            max_speed,
+            max_acceleration,
+        },
+        goal,
+        reach_threshold,
+        obstacles,
+        method: c.method.clone(),
+        game,
+    })
+}
+
+impl World {
+    /// Number of robots.
+    pub fn robot_count(&self) -> usize {
+        self.team.start.len()
+    }
+
+    /// Simulated seconds of one control step.
+    pub fn step_seconds(&self) -> f64 {
+        self.control_period
+    }
+
+    /// A short human-readable description (used by `gamenav check`).
+    pub fn describe(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "world {:?}", self.name);
+        let _ = writeln!(
+            s,
+            "  simulation: physics dt {} s, control period {} s ({} physics steps), at most {} steps ({} s), stop at goal: {}",
+            self.physics_dt,
+            self.control_period,
+            self.substeps,
+            self.max_steps,
+            self.max_steps as f64 * self.control_period,
+            self.stop_at_goal
+        );
+        let t = &self.team;
+        let _ = writeln!(
+            s,
+            "  team: {} robots, radius {} m, mass {} kg, max speed {} m/s, max acceleration {} m/s^2",
+            t.start.len(),
+            t.radius,
+            t.mass,
+            t.max_speed,
+            t.max_acceleration
+        );
+        match &self.goal {
+            Goal::Fixed(g) => {
+                let _ = writeln!(s, "  goal: fixed at ({}, {})", g.x, g.y);
+            }
+            Goal::Moving { waypoints, speed } => {
+                let _ = writeln!(
+                    s,
+                    "  goal: moving through {} waypoints at {} m/s",
+                    waypoints.len(),
+                    speed
+                );
+            }
+        }
+        let _ = writeln!(s, "  reach threshold T: {} m", self.reach_threshold);
+        let disks = self
+            .obstacles
+            .iter()
+            .filter(|o| matches!(o, Shape::Disk { .. }))
+            .count();
+        let _ = writeln!(
+            s,
+            "  obstacles: {} ({} points, {} squares/rectangles)",
+            self.obstacles.len(),
+            disks,
+            self.obstacles.len() - disks
+        );
+        let g = &self.game;
+        let _ = writeln!(
+            s,
+            "  controller: {} (alpha {}, beta1 {}, beta2 {}, beta3 {}, R {}, tau {}, sensing {} m, tolerance {}, at most {} iterations, {:?} actions)",
+            self.method,
+            g.alpha,
+            g.beta1,
+            g.beta2,
+            g.beta3,
+            g.ideal_distance,
+            g.tau,
+            g.sensing_distance,
+            g.tolerance,
+            g.max_iterations,
+            g.action
+        );
+        let _ = write!(s, "  seed: {}", self.seed);
+        s
+    }
+}

@@ -1,0 +1,188 @@
+//! The world file's serde types: they mirror the RON text one to one.
+//!
+//! Every struct denies unknown fields; every field is either required or carries a
+//! `#[serde(default)]` whose value is documented here and in the README. Validation
+//! (`super::validate`) turns a [`WorldFile`] into a checked [`super::World`].
+
+use serde::Deserialize;
+
+/// A 2D point or vector in a world file: `(x, y)`, metres.
+pub type P2 = (f64, f64);
+
+/// Top level of a world file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename = "World")]
+pub struct WorldFile {
+    /// Display name; defaults to the file stem.
+    #[serde(default)]
+    pub name: String,
+    /// Seed of the world's random streams (formation jitter). Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Time stepping.
+    pub simulation: SimulationSpec,
+    /// The robots.
+    pub team: TeamSpec,
+    /// Where the team goes.
+    pub goal: GoalSpec,
+    /// The team has reached the goal when its centroid is closer than this (T in the paper), m.
+    pub reach_threshold: f64,
+    /// Fixed obstacles. Default: none.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// The controller every robot runs.
+    pub controller: ControllerSpec,
+}
+
+/// Time stepping.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Physics step, s.
+    pub physics_dt: f64,
+    /// Control period (one game per robot, one recorded frame), s; a multiple of `physics_dt`.
+    pub control_period: f64,
+    /// Step limit: the run ends after this many control steps.
+    pub max_steps: u64,
+    /// End the run at the first step the goal is reached. Default true.
+    #[serde(default = "yes")]
+    pub stop_at_goal: bool,
+}
+
+/// The robots: identical disks.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamSpec {
+    /// Start positions.
+    pub start: StartSpec,
+    /// Disk radius, m.
+    pub radius: f64,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Speed limit of the velocity target, m/s.
+    pub max_speed: f64,
+    /// Actuator limit: the largest acceleration the drive applies, m/s^2.
+    pub max_acceleration: f64,
+}
+
+/// Start positions of the team.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum StartSpec {
+    /// `count` robots in rows of `columns`, `spacing` apart, centred on `center`; each
+    /// position moved by a uniform offset in [-jitter, jitter]^2 (default 0).
+    Grid {
+        count: u64,
+        columns: u64,
+        spacing: f64,
+        center: P2,
+        #[serde(default)]
+        jitter: f64,
+    },
+    /// `count` robots evenly spaced on a circle.
+    Circle { count: u64, radius: f64, center: P2 },
+    /// Explicit positions, one per robot.
+    Positions(Vec<P2>),
+}
+
+/// The team's goal.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum GoalSpec {
+    /// A fixed point.
+    Fixed(P2),
+    /// A goal that starts at the first waypoint and moves along the polyline at `speed`
+    /// m/s (as if the team followed a person), stopping at the last waypoint.
+    Moving { waypoints: Vec<P2>, speed: f64 },
+}
+
+/// A fixed obstacle.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ObstacleSpec {
+    /// The paper's point obstacle: a small fixed disk.
+    Point { center: P2, radius: f64 },
+    /// A square of side `side`, rotated by `angle_deg` degrees (default 0).
+    Square {
+        center: P2,
+        side: f64,
+        #[serde(default)]
+        angle_deg: f64,
+    },
+    /// A `width` x `height` rectangle, rotated by `angle_deg` degrees (default 0).
+    Rect {
+        center: P2,
+        width: f64,
+        height: f64,
+        #[serde(default)]
+        angle_deg: f64,
+    },
+}
+
+/// The controller and its parameters (Section III of the paper).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Controller name. Default "game".
+    #[serde(default = "game")]
+    pub method: String,
+    /// Step length alpha of a strategy x = p + alpha a, m.
+    pub alpha: f64,
+    /// Weight of the goal term.
+    pub beta1: f64,
+    /// Weight of the cohesion term.
+    pub beta2: f64,
+    /// Weight of the obstacle term.
+    pub beta3: f64,
+    /// Ideal interaction distance R, m.
+    pub ideal_distance: f64,
+    /// Collision distance tau of the strategy constraints, m.
+    pub tau: f64,
+    /// Sensing distance (neighbours and obstacles), m.
+    pub sensing_distance: f64,
+    /// Algorithm 1 stops when no strategy moved more than this, m. Default 1e-4.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Algorithm 1's iteration bound. Default 20.
+    #[serde(default = "default_iterations")]
+    pub max_iterations: u64,
+    /// Action rule: `Unit` (the paper: |a| = 1) or `Clamped` (default: the exact
+    /// minimiser of the quadratic cost within the disk |x - p| <= alpha).
+    #[serde(default)]
+    pub action: ActionSpec,
+    /// Directions on the ring of fallback strategies when the gradient step is infeasible.
+    /// Default 16.
+    #[serde(default = "default_directions")]
+    pub candidate_directions: u64,
+    /// Also keep tau from the neighbours' estimated strategies, not only their positions.
+    /// Default true.
+    #[serde(default = "yes")]
+    pub predictive_constraints: bool,
+}
+
+/// Action rule of the game controller.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+pub enum ActionSpec {
+    /// The paper's a = -grad J / |grad J|: always a full step of length alpha.
+    Unit,
+    /// The minimiser of the cost over |x - p| <= alpha: a full step far from the optimum,
+    /// shorter near it, so robots settle instead of chattering.
+    #[default]
+    Clamped,
+}
+
+fn yes() -> bool {
+    true
+}
+fn game() -> String {
+    "game".to_owned()
+}
+fn default_tolerance() -> f64 {
+    1e-4
+}
+fn default_iterations() -> u64 {
+    20
+}
+fn default_directions() -> u64 {
+    16
+}

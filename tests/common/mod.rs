@@ -1,0 +1,141 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use gamenav::sim::{Frame, Observer};
+use gamenav::world::World;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every world file under `worlds/`.
+pub fn world_files() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root().join("worlds"))
+        .expect("worlds/ exists")
+        .map(|e| e.expect("readable entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Checks the physical invariants at every frame and counts the frames it saw.
+#[derive(Default)]
+pub struct Invariants {
+    pub frames: u64,
+    pub max_speed_seen: f64,
+    pub deepest_obstacle_overlap: f64,
+    pub deepest_robot_overlap: f64,
+}
+
+/// Penetration beyond what rapier's solver lets resting contacts keep, m.
+pub const OVERLAP_TOLERANCE: f64 = 0.02;
+/// Relative speed tolerance above the speed limit (contacts can push a robot a little).
+pub const SPEED_TOLERANCE: f64 = 0.05;
+
+impl Observer for Invariants {
+    fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+        self.frames += 1;
+        let r = world.team.radius;
+        for (i, (p, v)) in f.positions.iter().zip(f.velocities).enumerate() {
+            anyhow::ensure!(
+                p.x.is_finite() && p.y.is_finite() && v.x.is_finite() && v.y.is_finite(),
+                "step {}: robot {i} non-finite: {p:?} {v:?}",
+                f.step
+            );
+            let speed = v.norm();
+            self.max_speed_seen = self.max_speed_seen.max(speed);
+            anyhow::ensure!(
+                speed <= world.team.max_speed * (1.0 + SPEED_TOLERANCE),
+                "step {}: robot {i} at {speed} m/s, limit {}",
+                f.step,
+                world.team.max_speed
+            );
+            for (k, o) in world.obstacles.iter().enumerate() {
+                let overlap = r - o.signed_distance(*p);
+                self.deepest_obstacle_overlap = self.deepest_obstacle_overlap.max(overlap);
+                anyhow::ensure!(
+                    overlap <= OVERLAP_TOLERANCE,
+                    "step {}: robot {i} inside obstacle {k} by {overlap} m",
+                    f.step
+                );
+            }
+            for (j, q) in f.positions.iter().enumerate().take(i) {
+                let overlap = 2.0 * r - (p - q).norm();
+                self.deepest_robot_overlap = self.deepest_robot_overlap.max(overlap);
+                anyhow::ensure!(
+                    overlap <= OVERLAP_TOLERANCE,
+                    "step {}: robots {j} and {i} overlap by {overlap} m",
+                    f.step
+                );
+            }
+        }
+        for d in f.decisions {
+            anyhow::ensure!(
+                d.velocity.x.is_finite() && d.velocity.y.is_finite(),
+                "step {}: non-finite target",
+                f.step
+            );
+            anyhow::ensure!(d.velocity.norm() <= world.team.max_speed * (1.0 + 1e-9));
+        }
+        anyhow::ensure!(f.metrics.cohesion.is_finite() && f.metrics.connectivity.is_finite());
+        anyhow::ensure!((0.0..=100.0 + 1e-9).contains(&f.metrics.connectivity));
+        Ok(())
+    }
+}
+
+/// Records the positions at one chosen frame.
+pub struct Capture {
+    pub step: u64,
+    pub positions: Option<Vec<gamenav::geom::Vec2>>,
+}
+
+impl Observer for Capture {
+    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+        if f.step == self.step {
+            self.positions = Some(f.positions.to_vec());
+        }
+        Ok(())
+    }
+}
+
+/// The Rerun tools a test needs: the `rerun` CLI and a Python with the SDK. Looked up in
+/// `$GAMENAV_RERUN_VENV`, then `.venv/` at the repository root (what `.ci/run` creates).
+pub struct RerunTools {
+    pub rerun: PathBuf,
+    pub python: PathBuf,
+}
+
+/// Finds the Rerun tools. Under CI (`CI=true`) their absence fails the test; elsewhere the
+/// test is skipped with a message saying how to install them.
+pub fn rerun_tools() -> Option<RerunTools> {
+    let venv = std::env::var_os("GAMENAV_RERUN_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv"));
+    let tools = RerunTools {
+        rerun: venv.join("bin/rerun"),
+        python: venv.join("bin/python"),
+    };
+    if tools.rerun.exists() && tools.python.exists() {
+        return Some(tools);
+    }
+    let msg = format!(
+        "the Rerun SDK is not installed in {} (run `bash .ci/run`, or `python3 -m venv .venv && .venv/bin/pip install rerun-sdk==0.36.3`)",
+        venv.display()
+    );
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("{msg}");
+    }
+    eprintln!("SKIPPED: {msg}");
+    None
+}
+
+/// Loads a world file and turns off stopping at the goal, so it runs to its step limit.
+pub fn load_to_limit(path: &Path) -> World {
+    let mut w = gamenav::world::load(path).expect("world loads");
+    w.stop_at_goal = false;
+    w
+}
