@@ -14,7 +14,11 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use rerun::blueprint::{Blueprint, Grid, Horizontal, Spatial2DView, TimeSeriesView};
+use rerun::blueprint::components::{PanelState, PlayState};
+use rerun::blueprint::{
+    Blueprint, BlueprintPanel, Grid, Horizontal, SelectionPanel, Spatial2DView, TimePanel,
+    TimeSeriesView,
+};
 
 use crate::geom::{Shape, Vec2, circle};
 use crate::sim::{Frame, Observer};
@@ -34,7 +38,13 @@ pub struct Recorder {
     colors: Vec<rerun::Color>,
     radius: f32,
     has_obstacles: bool,
+    /// Every `PATH_EVERY`-th frame's positions, for the full paths drawn at the end.
+    history: Vec<Vec<[f32; 2]>>,
+    last: Option<(u64, f64)>,
 }
+
+/// Frames between the samples of the full paths logged at the last frame.
+const PATH_EVERY: u64 = 5;
 
 fn p(v: Vec2) -> [f32; 2] {
     [v.x as f32, v.y as f32]
@@ -81,6 +91,14 @@ pub fn blueprint() -> Blueprint {
         ])
         .with_column_shares([0.55, 0.45]),
     )
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+    .with_time_panel(
+        TimePanel::new()
+            .with_state(PanelState::Expanded)
+            .with_timeline("step")
+            .with_play_state(PlayState::Following),
+    )
 }
 
 /// The temporary path a recording is written to before it is renamed to `dest`.
@@ -110,6 +128,8 @@ impl Recorder {
             colors: (0..n).map(robot_color).collect(),
             radius: world.team.radius as f32,
             has_obstacles: !world.obstacles.is_empty(),
+            history: Vec::new(),
+            last: None,
         };
         if let Err(e) = r.log_static(world) {
             r.abandon();
@@ -122,6 +142,21 @@ impl Recorder {
         let rec = &self.rec;
         rec.send_recording_name(format!("gamenav: {}", world.name))?;
         rec.log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))?;
+        // A faint frame around everything the run can reach, so the 2D view opens on the
+        // whole world rather than on the robots' first positions.
+        let (lo, hi) = extent(world);
+        rec.log_static(
+            "world/bounds",
+            &rerun::LineStrips2D::new([[
+                [lo.x as f32, lo.y as f32],
+                [hi.x as f32, lo.y as f32],
+                [hi.x as f32, hi.y as f32],
+                [lo.x as f32, hi.y as f32],
+                [lo.x as f32, lo.y as f32],
+            ]])
+            .with_radii([0.02_f32])
+            .with_colors([rerun::Color::from_rgb(70, 70, 70)]),
+        )?;
         let (disks, areas): (Vec<&Shape>, Vec<&Shape>) = world
             .obstacles
             .iter()
@@ -169,13 +204,34 @@ impl Recorder {
             ("metrics/game/iterations_mean", "mean"),
             ("metrics/game/iterations_max", "max"),
         ] {
-            rec.log_static(path, &rerun::SeriesLines::new().with_names([name]))?;
+            let mut style = rerun::SeriesLines::new().with_names([name]);
+            if name == "R" || name == "T" {
+                // Reference lines in grey.
+                style = style.with_colors([rerun::Color::from_rgb(150, 150, 150)]);
+            }
+            rec.log_static(path, &style)?;
         }
         Ok(())
     }
 
-    /// Flushes the recording and renames it into place.
+    /// Logs the robots' full paths at the last frame, flushes the recording and renames it
+    /// into place.
     pub fn finish(self) -> anyhow::Result<PathBuf> {
+        if let Some((step, time)) = self.last
+            && self.history.len() > 1
+        {
+            self.rec.set_time_sequence("step", step as i64);
+            self.rec.set_duration_secs("sim_time", time);
+            let n = self.colors.len();
+            self.rec.log(
+                "world/paths",
+                &rerun::LineStrips2D::new(
+                    (0..n).map(|i| self.history.iter().map(|ps| ps[i]).collect::<Vec<_>>()),
+                )
+                .with_radii([0.015_f32])
+                .with_colors(self.colors.iter().copied()),
+            )?;
+        }
         self.rec
             .flush_blocking()
             .map_err(|e| anyhow::anyhow!("cannot flush recording {}: {e}", self.tmp.display()))?;
@@ -216,10 +272,16 @@ impl Observer for Recorder {
         )?;
         rec.log(
             "world/velocities",
-            &rerun::Arrows2D::from_vectors(f.velocities.iter().map(|v| p(*v)))
+            // Arrows show the next half second of motion.
+            &rerun::Arrows2D::from_vectors(f.velocities.iter().map(|v| p(*v * 0.5)))
                 .with_origins(pos.iter().copied())
+                .with_radii([0.02_f32])
                 .with_colors(self.colors.iter().copied()),
         )?;
+        if f.step % PATH_EVERY == 0 {
+            self.history.push(pos.clone());
+        }
+        self.last = Some((f.step, f.time));
         self.trail.push_back(pos);
         while self.trail.len() > self.trail_len.max(1) {
             self.trail.pop_front();
@@ -265,7 +327,7 @@ impl Observer for Recorder {
         self.scalar("metrics/contacts/robot_robot", c.robot_robot as f64)?;
         self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64)?;
         self.scalar("metrics/contacts/started", c.started as f64)?;
-        self.scalar("metrics/contacts/deepest_penetration", c.deepest_penetration)?;
+        self.scalar("metrics/penetration/deepest", c.deepest_penetration)?;
         if !f.decisions.is_empty() {
             let n = f.decisions.len() as f64;
             let it: Vec<u32> = f.decisions.iter().map(|d| d.diagnostics.iterations).collect();
@@ -286,4 +348,31 @@ impl Observer for Recorder {
         }
         Ok(())
     }
+}
+
+/// Lower and upper corners of a box holding the start, the goal's path and the obstacles,
+/// with a margin.
+pub fn extent(world: &World) -> (Vec2, Vec2) {
+    let mut lo = Vec2::repeat(f64::INFINITY);
+    let mut hi = Vec2::repeat(f64::NEG_INFINITY);
+    let mut add = |q: Vec2, r: f64| {
+        lo = lo.inf(&(q - Vec2::repeat(r)));
+        hi = hi.sup(&(q + Vec2::repeat(r)));
+    };
+    for q in &world.team.start {
+        add(*q, world.team.radius);
+    }
+    match &world.goal {
+        Goal::Fixed(g) => add(*g, world.reach_threshold),
+        Goal::Moving { waypoints, .. } => {
+            for w in waypoints {
+                add(*w, world.reach_threshold);
+            }
+        }
+    }
+    for o in &world.obstacles {
+        add(o.center(), o.bounding_radius());
+    }
+    let margin = 2.0 * world.game.ideal_distance;
+    (lo - Vec2::repeat(margin), hi + Vec2::repeat(margin))
 }

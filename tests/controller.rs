@@ -129,9 +129,10 @@ fn nash_residual_falls_over_the_inner_iterations() {
     // A game near its equilibrium (no step saturates), so the residual measures only how
     // far the players' strategies are from mutual best responses.
     let params = GameParams {
+        alpha: 2.0,
         beta3: 0.0,
         tolerance: 1e-12,
-        max_iterations: 30,
+        max_iterations: 60,
         ..GameParams::default()
     };
     let obs = Observation {
@@ -150,7 +151,9 @@ fn nash_residual_falls_over_the_inner_iterations() {
     for w in t.windows(2) {
         assert!(w[1] <= w[0] * 1.0001 + 1e-12, "residual rose: {t:?}");
     }
-    assert!((d.nash_residual - t.last().unwrap()).abs() < 1e-12);
+    // The reported residual is taken after robot i adopts its best response to the
+    // converged estimates.
+    assert!(d.nash_residual < 0.01 * t[0], "{} vs {t:?}", d.nash_residual);
 }
 
 #[test]

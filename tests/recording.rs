@@ -9,16 +9,20 @@ use common::*;
 
 const READBACK: &str = r#"
 import sys, json
-import rerun as rr
+from rerun.experimental import RrdReader
 path, step = sys.argv[1], int(sys.argv[2])
-rec = rr.dataframe.load_recording(path)
-view = rec.view(index="step", contents="/world/robots")
-table = view.filter_range_sequence(step, step).select().read_all()
-cols = [c for c in table.column_names if c.endswith("Points2D:positions")]
-assert len(cols) == 1, table.column_names
-rows = table.column(cols[0]).to_pylist()
-assert len(rows) == 1, rows
-print(json.dumps(rows[0]))
+found = []
+for chunk in RrdReader(path).stream():
+    if chunk.entity_path != "/world/robots" or chunk.is_static:
+        continue
+    rb = chunk.to_record_batch()
+    cols = [n for n in rb.schema.names if n.endswith("Points2D:positions")]
+    assert len(cols) == 1, rb.schema.names
+    for s, p in zip(rb.column("step").to_pylist(), rb.column(cols[0]).to_pylist()):
+        if s == step:
+            found.append(p)
+assert len(found) == 1, f"{len(found)} rows at step {step}"
+print(json.dumps(found[0]))
 "#;
 
 #[test]

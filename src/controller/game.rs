@@ -59,8 +59,12 @@ pub struct GameParams {
     pub action: ActionRule,
     /// Directions on each ring of fallback candidates.
     pub candidate_directions: u32,
-    /// Keep tau from the neighbours' estimated strategies as well as from their positions.
+    /// Keep tau from the neighbours' estimated strategies as well as from their positions
+    /// (soft: where a strategy meeting the position constraints allows).
     pub predictive_constraints: bool,
+    /// Relaxation lambda of Algorithm 1's simultaneous best-response iteration,
+    /// x <- x + lambda (BR(x) - x), in (0, 1]: 1 is plain best response, which can cycle.
+    pub relaxation: f64,
 }
 
 impl Default for GameParams {
@@ -78,6 +82,7 @@ impl Default for GameParams {
             action: ActionRule::Clamped,
             candidate_directions: 16,
             predictive_constraints: true,
+            relaxation: 0.5,
         }
     }
 }
@@ -211,35 +216,41 @@ impl<'a> Game<'a> {
         g
     }
 
-    /// Largest amount by which `y` breaks player a's constraints (0 when feasible), and
-    /// how many it breaks.
-    fn violation(&self, a: usize, y: Vec2, x: &[Vec2]) -> (f64, u32) {
-        let tau = self.params.tau;
-        let mut worst = 0.0_f64;
-        let mut broken = 0;
-        let mut check = |q: Vec2| {
-            let v = tau - (y - q).norm();
-            if v > 0.0 {
-                worst = worst.max(v);
-                broken += 1;
-            }
-        };
-        for b in 0..self.p.len() {
-            if b != a {
-                check(self.p[b]);
-                if self.params.predictive_constraints && x[b] != self.p[b] {
-                    check(x[b]);
-                }
-            }
+    /// The centres of player a's constraints |y - q| >= tau that some strategy within the
+    /// step disk could break. Returns how many of them (the first ones) are hard: the other
+    /// players' sensed positions and a's obstacle points. The rest, with predictive
+    /// constraints, are the other players' current estimated strategies: soft, kept where a
+    /// strategy that meets the hard ones allows.
+    fn constraints(&self, a: usize, x: &[Vec2], out: &mut Vec<Vec2>) -> usize {
+        out.clear();
+        let pa = self.p[a];
+        let reach = self.params.tau + self.params.alpha;
+        let r2 = reach * reach;
+        let near = |q: &Vec2| (q - pa).norm_squared() < r2;
+        out.extend((0..self.p.len()).filter(|&b| b != a).map(|b| self.p[b]).filter(near));
+        out.extend(self.obstacles_of[a].iter().map(|&k| self.obstacles[k]).filter(near));
+        let hard = out.len();
+        if self.params.predictive_constraints {
+            out.extend(
+                (0..self.p.len())
+                    .filter(|&b| b != a && x[b] != self.p[b])
+                    .map(|b| x[b])
+                    .filter(near),
+            );
         }
-        for &k in &self.obstacles_of[a] {
-            check(self.obstacles[k]);
-        }
-        (worst, broken)
+        hard
     }
 
     /// Player a's best response to the strategies x of the others.
-    fn best_response(&self, a: usize, x: &[Vec2]) -> Response {
+    ///
+    /// The strategy set is the step disk |x - p_a| <= alpha (the circle |x - p_a| = alpha
+    /// for the unit rule) minus the open tau-disks of the constraints. When the gradient
+    /// step is infeasible, the least-cost feasible strategy lies on the boundary of that
+    /// set: at the projection of the unconstrained optimum onto a tau-circle, or where two
+    /// of the boundary circles cross. Those points, a ring of directions and staying put are
+    /// the candidates; the feasible one of least cost wins. For h_a > 0 the cost is
+    /// h_a |x - x*|^2 + const, so this finds the exact constrained optimum.
+    fn best_response(&self, a: usize, x: &[Vec2], scratch: &mut Vec<Vec2>) -> Response {
         let pr = self.params;
         let pa = self.p[a];
         let grad = self.gradient_at(a, pa, x);
@@ -260,45 +271,95 @@ impl<'a> Game<'a> {
             }
         };
         let preferred = pa + step;
-        let (v, broken) = self.violation(a, preferred, x);
-        if v == 0.0 {
+        let hard = self.constraints(a, x, scratch);
+        let qs: &[Vec2] = scratch;
+        let tau = pr.tau;
+        // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
+        let violation = |y: Vec2| {
+            let mut v = (0.0_f64, 0.0_f64);
+            for (k, q) in qs.iter().enumerate() {
+                let d = tau - (y - q).norm();
+                if k < hard {
+                    v.0 = v.0.max(d);
+                } else {
+                    v.1 = v.1.max(d);
+                }
+            }
+            v
+        };
+        const SLACK: f64 = 1e-9;
+        let broken = qs
+            .iter()
+            .filter(|q| (preferred - *q).norm() < tau - SLACK)
+            .count() as u32;
+        if broken == 0 {
             return Response {
                 strategy: preferred,
                 fallback: Fallback::None,
                 broken: 0,
             };
         }
-        // The least-cost feasible candidate: rings at alpha and alpha/2, and staying put.
-        let cost = |d: Vec2| grad.dot(&d) + h * d.norm_squared();
-        let k = pr.candidate_directions.max(1);
-        let base = if gn > 1e-12 {
-            (-grad.y).atan2(-grad.x)
-        } else {
-            0.0
+        let cost = |y: Vec2| {
+            let d = y - pa;
+            grad.dot(&d) + h * d.norm_squared()
         };
-        let mut best: Option<(Vec2, f64)> = None;
+        let on_circle = pr.action == ActionRule::Unit;
+        // Lexicographic choice: meet the hard constraints; then the soft ones, or break
+        // them least; then least cost. Without any strategy meeting the hard constraints,
+        // break them least.
+        let mut best: Option<(Vec2, f64, f64)> = None;
         let mut least_bad: (Vec2, f64, f64) = (pa, f64::INFINITY, f64::INFINITY);
-        let mut consider = |d: Vec2| {
-            let y = pa + d;
-            let (v, _) = self.violation(a, y, x);
-            let c = cost(d);
-            if v == 0.0 {
-                if best.is_none_or(|(_, bc)| c < bc) {
-                    best = Some((y, c));
+        let mut consider = |y: Vec2| {
+            if !crate::geom::finite(y) || (y - pa).norm() > pr.alpha * (1.0 + 1e-9) {
+                return;
+            }
+            let (vh, vs) = violation(y);
+            let vs = vs.max(0.0);
+            let c = cost(y);
+            if vh <= SLACK {
+                let vs = if vs <= SLACK { 0.0 } else { vs };
+                if best.is_none_or(|(_, bv, bc)| vs < bv || (vs == bv && c < bc)) {
+                    best = Some((y, vs, c));
                 }
-            } else if v < least_bad.1 || (v == least_bad.1 && c < least_bad.2) {
-                least_bad = (y, v, c);
+            } else if vh < least_bad.1 || (vh == least_bad.1 && c < least_bad.2) {
+                least_bad = (y, vh, c);
             }
         };
-        consider(Vec2::zeros());
-        for len in [pr.alpha, pr.alpha * 0.5] {
+        // Exact boundary candidates.
+        let optimum = if h > 0.0 && !on_circle {
+            pa - grad / (2.0 * h)
+        } else {
+            preferred
+        };
+        for (k, q) in qs.iter().enumerate() {
+            if !on_circle {
+                let u = optimum - q;
+                let n = u.norm();
+                let dir = if n > 1e-12 { u / n } else { (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x()) };
+                consider(q + dir * tau);
+                for q2 in &qs[k + 1..] {
+                    for y in circle_intersections(*q, tau, *q2, tau) {
+                        consider(y);
+                    }
+                }
+            }
+            for y in circle_intersections(pa, pr.alpha, *q, tau) {
+                consider(y);
+            }
+        }
+        // A ring of directions at full and half step, and staying put.
+        consider(pa);
+        let k = pr.candidate_directions.max(1);
+        let base = if gn > 1e-12 { (-grad.y).atan2(-grad.x) } else { 0.0 };
+        let lengths: &[f64] = if on_circle { &[1.0] } else { &[1.0, 0.5] };
+        for &f in lengths {
             for j in 0..k {
                 let ang = base + std::f64::consts::TAU * j as f64 / k as f64;
-                consider(Vec2::new(ang.cos(), ang.sin()) * len);
+                consider(pa + Vec2::new(ang.cos(), ang.sin()) * (pr.alpha * f));
             }
         }
         match best {
-            Some((y, _)) => Response {
+            Some((y, _, _)) => Response {
                 strategy: y,
                 fallback: Fallback::Ring,
                 broken,
@@ -332,6 +393,24 @@ impl<'a> Game<'a> {
     }
 }
 
+/// The points where the circles (c1, r1) and (c2, r2) cross (none, or two, possibly equal).
+fn circle_intersections(c1: Vec2, r1: f64, c2: Vec2, r2: f64) -> impl Iterator<Item = Vec2> {
+    let d = c2 - c1;
+    let dist = d.norm();
+    let mut pts = [Vec2::zeros(); 2];
+    let mut n = 0;
+    if dist > 1e-12 && dist <= r1 + r2 && dist >= (r1 - r2).abs() {
+        let along = (r1 * r1 - r2 * r2 + dist * dist) / (2.0 * dist);
+        let across = (r1 * r1 - along * along).max(0.0).sqrt();
+        let u = d / dist;
+        let mid = c1 + u * along;
+        let perp = Vec2::new(-u.y, u.x);
+        pts = [mid + perp * across, mid - perp * across];
+        n = 2;
+    }
+    pts.into_iter().take(n)
+}
+
 /// Runs Algorithm 1 for the robot whose observation is `obs`: returns its strategy x_i and
 /// the game's diagnostics. With `trace`, the Nash residual after every iteration is kept.
 pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, GameDiagnostics) {
@@ -340,23 +419,22 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     // Initialise every strategy with a zero action: x = p.
     let mut x = game.p.clone();
     let mut next = x.clone();
+    let mut scratch = Vec::new();
     let mut diag = GameDiagnostics {
         players: n as u32,
         obstacles: obs.obstacles.len() as u32,
         stable: (0..n).all(|a| game.curvature(a) >= 0.0),
         ..Default::default()
     };
+    let lambda = params.relaxation;
     for it in 1..=params.max_iterations {
-        // Estimate the neighbours' strategies from i's view, each a best response to the
-        // previous iteration's strategies ...
-        for b in 1..n {
-            next[b] = game.best_response(b, &x).strategy;
+        // Every player's best response to the previous iterate, robot i's own included
+        // (simultaneous, so every robot that plays the same game predicts the same
+        // equilibrium), relaxed towards it by lambda.
+        for a in 0..n {
+            let br = game.best_response(a, &x, &mut scratch).strategy;
+            next[a] = x[a] + (br - x[a]) * lambda;
         }
-        // ... then update i's own against those estimates.
-        let own = game.best_response(0, &next);
-        next[0] = own.strategy;
-        diag.active_constraints = own.broken;
-        diag.fallback = own.fallback;
         let change = x
             .iter()
             .zip(&next)
@@ -372,6 +450,12 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
             break;
         }
     }
+    // Robot i adopts its best response to the estimated strategies: feasible by
+    // construction (a relaxed iterate need not be).
+    let own = game.best_response(0, &x, &mut scratch);
+    x[0] = own.strategy;
+    diag.active_constraints = own.broken;
+    diag.fallback = own.fallback;
     diag.nash_residual = game.residual(&x);
     (x[0], diag)
 }

@@ -390,6 +390,10 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
             }
         },
         predictive_constraints: c.predictive_constraints,
+        relaxation: match c.relaxation {
+            r if r > 0.0 && r <= 1.0 => r,
+            r => return bad("controller.relaxation", format!("must be in (0, 1], got {r}")),
+        },
     };
     if game.sensing_distance <= game.ideal_distance {
         return bad(

@@ -158,6 +158,10 @@ pub struct ControllerSpec {
     /// Default true.
     #[serde(default = "yes")]
     pub predictive_constraints: bool,
+    /// Relaxation lambda of Algorithm 1's iteration, x <- x + lambda (BR(x) - x), in
+    /// (0, 1]. Default 0.5.
+    #[serde(default = "default_relaxation")]
+    pub relaxation: f64,
 }
 
 /// Action rule of the game controller.
@@ -185,4 +189,7 @@ fn default_iterations() -> u64 {
 }
 fn default_directions() -> u64 {
     16
+}
+fn default_relaxation() -> f64 {
+    0.5
 }
