@@ -42,7 +42,10 @@ impl Shape {
                 angle,
             } => {
                 let local = rotate(p - center, -angle);
-                let q = v2(local.x.abs() - half_extents.x, local.y.abs() - half_extents.y);
+                let q = v2(
+                    local.x.abs() - half_extents.x,
+                    local.y.abs() - half_extents.y,
+                );
                 let outside = v2(q.x.max(0.0), q.y.max(0.0)).norm();
                 let inside = q.x.max(q.y).min(0.0);
                 outside + inside
@@ -149,10 +152,16 @@ mod tests {
         };
         for k in 0..200 {
             let a = k as f64 * 0.37;
-            let p = v2(1.0 + 4.0 * a.cos() * (k as f64 / 100.0), 2.0 + 3.0 * a.sin());
+            let p = v2(
+                1.0 + 4.0 * a.cos() * (k as f64 / 100.0),
+                2.0 + 3.0 * a.sin(),
+            );
             let q = r.nearest_boundary_point(p);
             let d = r.signed_distance(p);
-            assert!((d.abs() - (p - q).norm()).abs() < 1e-9, "at {p:?}: {d} vs {q:?}");
+            assert!(
+                (d.abs() - (p - q).norm()).abs() < 1e-9,
+                "at {p:?}: {d} vs {q:?}"
+            );
             assert!(r.signed_distance(q).abs() < 1e-9);
         }
     }

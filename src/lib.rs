@@ -34,7 +34,11 @@ pub fn run_world(
 ) -> anyhow::Result<Summary> {
     let steps = max_steps.unwrap_or(world.max_steps);
     let mut recorder = match recording {
-        Some(path) => Some(record::Recorder::create(path, &world, record::DEFAULT_TRAIL)?),
+        Some(path) => Some(record::Recorder::create(
+            path,
+            &world,
+            record::DEFAULT_TRAIL,
+        )?),
         None => None,
     };
     let mut summary = Summary::default();

@@ -17,13 +17,17 @@ pub struct Metrics {
     pub nearest_obstacle_min: f64,
     /// Distance from the team's centroid to the goal, m.
     pub distance_to_goal: f64,
+    /// Mean robot speed, m/s.
+    pub mean_speed: f64,
     /// distance_to_goal < T (and a moving goal has arrived).
     pub reached: bool,
 }
 
 /// Computes a frame's metrics.
+#[allow(clippy::too_many_arguments)]
 pub fn measure(
     positions: &[Vec2],
+    velocities: &[Vec2],
     robot_radius: f64,
     obstacles: &[Shape],
     goal: Vec2,
@@ -41,6 +45,11 @@ pub fn measure(
         nearest_obstacle_mean,
         nearest_obstacle_min,
         distance_to_goal,
+        mean_speed: if velocities.is_empty() {
+            0.0
+        } else {
+            velocities.iter().map(|v| v.norm()).sum::<f64>() / velocities.len() as f64
+        },
         reached: goal_final && distance_to_goal < reach_threshold,
     }
 }

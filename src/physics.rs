@@ -178,7 +178,11 @@ impl Physics {
             }
             self.world.step();
             if let Some(h) = self.world.quarantine().bodies().first() {
-                let robot = self.robots.iter().position(|r| r == h).unwrap_or(usize::MAX);
+                let robot = self
+                    .robots
+                    .iter()
+                    .position(|r| r == h)
+                    .unwrap_or(usize::MAX);
                 return Err(QuarantineError { robot });
             }
             let now = self.contacts_now(&mut report.deepest_penetration);

@@ -238,7 +238,11 @@ impl Recorder {
         let Self { rec, tmp, dest, .. } = self;
         drop(rec);
         std::fs::rename(&tmp, &dest).with_context(|| {
-            format!("cannot move recording {} to {}", tmp.display(), dest.display())
+            format!(
+                "cannot move recording {} to {}",
+                tmp.display(),
+                dest.display()
+            )
         })?;
         Ok(dest)
     }
@@ -278,7 +282,7 @@ impl Observer for Recorder {
                 .with_radii([0.02_f32])
                 .with_colors(self.colors.iter().copied()),
         )?;
-        if f.step % PATH_EVERY == 0 {
+        if f.step.is_multiple_of(PATH_EVERY) {
             self.history.push(pos.clone());
         }
         self.last = Some((f.step, f.time));
@@ -321,8 +325,12 @@ impl Observer for Recorder {
             self.scalar("metrics/nearest_obstacle/min", m.nearest_obstacle_min)?;
         }
         self.scalar("metrics/distance_to_goal/centroid", m.distance_to_goal)?;
-        self.scalar("metrics/distance_to_goal/threshold_T", world.reach_threshold)?;
+        self.scalar(
+            "metrics/distance_to_goal/threshold_T",
+            world.reach_threshold,
+        )?;
         self.scalar("metrics/reached", if m.reached { 1.0 } else { 0.0 })?;
+        self.scalar("metrics/mean_speed", m.mean_speed)?;
         let c = f.contacts;
         self.scalar("metrics/contacts/robot_robot", c.robot_robot as f64)?;
         self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64)?;
@@ -330,7 +338,11 @@ impl Observer for Recorder {
         self.scalar("metrics/penetration/deepest", c.deepest_penetration)?;
         if !f.decisions.is_empty() {
             let n = f.decisions.len() as f64;
-            let it: Vec<u32> = f.decisions.iter().map(|d| d.diagnostics.iterations).collect();
+            let it: Vec<u32> = f
+                .decisions
+                .iter()
+                .map(|d| d.diagnostics.iterations)
+                .collect();
             self.scalar(
                 "metrics/game/iterations_mean",
                 it.iter().map(|&x| x as f64).sum::<f64>() / n,

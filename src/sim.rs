@@ -62,14 +62,12 @@ pub struct Simulation {
 
 /// The controller a world names.
 pub fn controller_for(world: &World) -> Box<dyn Controller> {
-    match world.method.as_str() {
-        // Validation admits only known methods.
-        _ => Box::new(GameController {
-            params: world.game.clone(),
-            control_period: world.control_period,
-            max_speed: world.team.max_speed,
-        }),
-    }
+    // Validation admits only the methods in `world::METHODS`; "game" is the only one yet.
+    Box::new(GameController {
+        params: world.game.clone(),
+        control_period: world.control_period,
+        max_speed: world.team.max_speed,
+    })
 }
 
 impl Simulation {
@@ -112,6 +110,7 @@ impl Simulation {
         let (goal, goal_final) = self.goal_now();
         metrics::measure(
             &self.positions,
+            &self.velocities,
             self.world.team.radius,
             &self.world.obstacles,
             goal,
@@ -170,7 +169,11 @@ impl Simulation {
 
     /// Runs to the step limit (or the goal, if the world stops there), showing every frame,
     /// the initial one included, to the observers.
-    pub fn run(&mut self, max_steps: u64, observers: &mut [&mut dyn Observer]) -> anyhow::Result<()> {
+    pub fn run(
+        &mut self,
+        max_steps: u64,
+        observers: &mut [&mut dyn Observer],
+    ) -> anyhow::Result<()> {
         for o in observers.iter_mut() {
             o.on_frame(&self.world, &self.frame())?;
         }

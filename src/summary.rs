@@ -15,6 +15,7 @@ pub struct MetricMeans {
     pub nearest_obstacle_mean: f64,
     pub nearest_obstacle_min: f64,
     pub distance_to_goal: f64,
+    pub mean_speed: f64,
 }
 
 /// Totals of a run.
@@ -86,9 +87,13 @@ impl Observer for Summary {
         let upd = |mean: &mut f64, x: f64| *mean += (x - *mean) / k;
         upd(&mut self.means.cohesion, m.cohesion);
         upd(&mut self.means.connectivity, m.connectivity);
-        upd(&mut self.means.nearest_obstacle_mean, m.nearest_obstacle_mean);
+        upd(
+            &mut self.means.nearest_obstacle_mean,
+            m.nearest_obstacle_mean,
+        );
         upd(&mut self.means.nearest_obstacle_min, m.nearest_obstacle_min);
         upd(&mut self.means.distance_to_goal, m.distance_to_goal);
+        upd(&mut self.means.mean_speed, m.mean_speed);
         self.last = *m;
         let c = f.contacts;
         self.robot_robot_contact_steps += c.robot_robot as u64;
@@ -123,7 +128,11 @@ fn fmt_dist(x: f64) -> String {
 
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "world            {} ({} robots)", self.world, self.robots)?;
+        writeln!(
+            f,
+            "world            {} ({} robots)",
+            self.world, self.robots
+        )?;
         writeln!(
             f,
             "steps            {} ({:.1} s simulated, {:.2} s wall, {:.1}x real time)",
@@ -169,6 +178,11 @@ impl fmt::Display for Summary {
             f,
             "  distance to goal (m)  {:>12.3} {:>11.3}",
             m.distance_to_goal, a.distance_to_goal
+        )?;
+        writeln!(
+            f,
+            "  mean speed (m/s)      {:>12.3} {:>11.3}   (fastest robot seen: {:.3})",
+            m.mean_speed, a.mean_speed, self.max_speed_seen
         )?;
         writeln!(
             f,

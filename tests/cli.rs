@@ -86,16 +86,29 @@ fn bad_world_files_are_rejected_cleanly() {
         for cmd in ["check", "run"] {
             let dir = tempfile::tempdir().unwrap();
             std::fs::write(dir.path().join("bad.ron"), &text).unwrap();
-            let out = gamenav(&[cmd, "bad.ron", "--out", "out/rec.rrd"][..if cmd == "run" { 4 } else { 2 }], dir.path());
+            let out = gamenav(
+                &[cmd, "bad.ron", "--out", "out/rec.rrd"][..if cmd == "run" { 4 } else { 2 }],
+                dir.path(),
+            );
             let stderr = String::from_utf8_lossy(&out.stderr);
             assert_eq!(out.status.code(), Some(2), "{name} ({cmd}): {stderr}");
-            assert!(!stderr.contains("panicked"), "{name} ({cmd}) panicked: {stderr}");
+            assert!(
+                !stderr.contains("panicked"),
+                "{name} ({cmd}) panicked: {stderr}"
+            );
             for n in &needles {
-                assert!(stderr.contains(n), "{name} ({cmd}): message lacks {n:?}: {stderr}");
+                assert!(
+                    stderr.contains(n),
+                    "{name} ({cmd}): message lacks {n:?}: {stderr}"
+                );
             }
             // Nothing but the bad file itself is left in the directory.
             let left: Vec<_> = walk(dir.path());
-            assert_eq!(left, vec![dir.path().join("bad.ron")], "{name} ({cmd}) left files");
+            assert_eq!(
+                left,
+                vec![dir.path().join("bad.ron")],
+                "{name} ({cmd}) left files"
+            );
         }
     }
 }
@@ -105,10 +118,17 @@ fn syntax_errors_name_line_and_column() {
     let dir = tempfile::tempdir().unwrap();
     let good = good_world();
     let line = good.lines().position(|l| l.contains("max_steps")).unwrap() + 1;
-    std::fs::write(dir.path().join("bad.ron"), good.replacen("max_steps: 900,", "max_steps: 900,,", 1)).unwrap();
+    std::fs::write(
+        dir.path().join("bad.ron"),
+        good.replacen("max_steps: 900,", "max_steps: 900,,", 1),
+    )
+    .unwrap();
     let out = gamenav(&["check", "bad.ron"], dir.path());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains(&format!("bad.ron:{line}:")), "expected line {line}: {stderr}");
+    assert!(
+        stderr.contains(&format!("bad.ron:{line}:")),
+        "expected line {line}: {stderr}"
+    );
 }
 
 #[test]
@@ -126,7 +146,12 @@ fn missing_file_is_bad_input() {
 #[test]
 fn bad_arguments_exit_2_and_help_exits_0() {
     let dir = tempfile::tempdir().unwrap();
-    assert_eq!(gamenav(&["run", "--steps", "zero"], dir.path()).status.code(), Some(2));
+    assert_eq!(
+        gamenav(&["run", "--steps", "zero"], dir.path())
+            .status
+            .code(),
+        Some(2)
+    );
     assert_eq!(gamenav(&["frobnicate"], dir.path()).status.code(), Some(2));
     let help = gamenav(&["run", "--help"], dir.path());
     assert_eq!(help.status.code(), Some(0));
@@ -138,8 +163,16 @@ fn bad_arguments_exit_2_and_help_exits_0() {
 fn check_describes_a_good_world() {
     let out = gamenav(&["check", "worlds/area_obstacles.ron"], &common::root());
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("12 robots") && stdout.contains("4 (0 points, 4 squares"), "{stdout}");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("12 robots") && stdout.contains("4 (0 points, 4 squares"),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -147,16 +180,41 @@ fn run_prints_a_summary_and_writes_the_recording() {
     let dir = tempfile::tempdir().unwrap();
     let world = common::root().join("worlds/obstacle_field.ron");
     let out = gamenav(
-        &["run", world.to_str().unwrap(), "--steps", "30", "--out", "rec/x.rrd"],
+        &[
+            "run",
+            world.to_str().unwrap(),
+            "--steps",
+            "30",
+            "--out",
+            "rec/x.rrd",
+        ],
         dir.path(),
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    for needle in ["steps            30", "goal ", "cohesion", "contacts", "iterations mean"] {
-        assert!(stdout.contains(needle), "summary lacks {needle:?}: {stdout}");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for needle in [
+        "steps            30",
+        "goal ",
+        "cohesion",
+        "contacts",
+        "iterations mean",
+    ] {
+        assert!(
+            stdout.contains(needle),
+            "summary lacks {needle:?}: {stdout}"
+        );
     }
     let files = walk(dir.path());
-    assert_eq!(files, vec![dir.path().join("rec/x.rrd")], "only the final recording");
+    assert_eq!(
+        files,
+        vec![dir.path().join("rec/x.rrd")],
+        "only the final recording"
+    );
     assert!(std::fs::metadata(&files[0]).unwrap().len() > 1000);
 }
 

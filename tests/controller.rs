@@ -75,7 +75,11 @@ fn lone_robot_without_cohesion_or_obstacle_terms_heads_straight_to_the_goal() {
         );
         // Full speed when far, exactly onto the goal when within one step.
         let expected = (goal.norm() / 0.1).min(1.0);
-        assert!((v.norm() - expected).abs() < 1e-9, "speed {} vs {expected}", v.norm());
+        assert!(
+            (v.norm() - expected).abs() < 1e-9,
+            "speed {} vs {expected}",
+            v.norm()
+        );
         assert!(d.diagnostics.converged);
     }
 }
@@ -90,7 +94,9 @@ fn kinematic_steps(params: &GameParams, positions: &mut [Vec2], goal: Vec2, step
                     neighbours: positions
                         .iter()
                         .enumerate()
-                        .filter(|&(j, q)| j != i && (q - positions[i]).norm() <= params.sensing_distance)
+                        .filter(|&(j, q)| {
+                            j != i && (q - positions[i]).norm() <= params.sensing_distance
+                        })
                         .map(|(_, q)| *q)
                         .collect(),
                     obstacles: vec![],
@@ -153,7 +159,11 @@ fn nash_residual_falls_over_the_inner_iterations() {
     }
     // The reported residual is taken after robot i adopts its best response to the
     // converged estimates.
-    assert!(d.nash_residual < 0.01 * t[0], "{} vs {t:?}", d.nash_residual);
+    assert!(
+        d.nash_residual < 0.01 * t[0],
+        "{} vs {t:?}",
+        d.nash_residual
+    );
 }
 
 #[test]
@@ -165,7 +175,10 @@ fn chosen_strategy_keeps_tau_from_sensed_neighbours_and_obstacles() {
         // Crowded games whose own position is feasible.
         let (n, m) = (rng.random_range(1..8), rng.random_range(0..5));
         let mut obs = random_observation(&mut rng, n, m);
-        obs.neighbours.iter_mut().chain(obs.obstacles.iter_mut()).for_each(|q| *q *= 0.4);
+        obs.neighbours
+            .iter_mut()
+            .chain(obs.obstacles.iter_mut())
+            .for_each(|q| *q *= 0.4);
         let feasible_start = obs
             .neighbours
             .iter()
@@ -185,7 +198,10 @@ fn chosen_strategy_keeps_tau_from_sensed_neighbours_and_obstacles() {
         assert!((x - obs.position).norm() <= params.alpha + 1e-9);
         constrained += (d.fallback == Fallback::Ring) as u32;
     }
-    assert!(constrained > 50, "the constraints were rarely exercised ({constrained})");
+    assert!(
+        constrained > 50,
+        "the constraints were rarely exercised ({constrained})"
+    );
 }
 
 #[test]
@@ -199,7 +215,10 @@ fn escape_moves_away_from_a_robot_already_too_close() {
     };
     let (x, d) = game::solve(&params, &obs, false);
     assert_eq!(d.fallback, Fallback::Escape);
-    assert!((x - obs.neighbours[0]).norm() > 0.3, "did not back off: {x:?}");
+    assert!(
+        (x - obs.neighbours[0]).norm() > 0.3,
+        "did not back off: {x:?}"
+    );
 }
 
 #[test]
@@ -240,7 +259,10 @@ fn degenerate_games_stay_finite() {
     ];
     for obs in &cases {
         let d = c.decide(obs);
-        assert!(d.velocity.x.is_finite() && d.velocity.y.is_finite(), "{obs:?}: {d:?}");
+        assert!(
+            d.velocity.x.is_finite() && d.velocity.y.is_finite(),
+            "{obs:?}: {d:?}"
+        );
         assert!(d.strategy.x.is_finite() && d.strategy.y.is_finite());
         assert!(d.diagnostics.nash_residual.is_finite());
         assert!(d.velocity.norm() <= 1.0 + 1e-12);

@@ -80,10 +80,15 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
 /// Parses `[[x, y], ...]`.
 fn serde_json_lite(s: &str) -> Vec<[f64; 2]> {
     let nums: Vec<f64> = s
-        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e' || c == 'E' || c == '+'))
+        .split(|c: char| {
+            !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e' || c == 'E' || c == '+')
+        })
         .filter(|t| !t.is_empty())
-        .map(|t| t.parse().unwrap_or_else(|_| panic!("bad number {t:?} in {s}")))
+        .map(|t| {
+            t.parse()
+                .unwrap_or_else(|_| panic!("bad number {t:?} in {s}"))
+        })
         .collect();
-    assert!(nums.len() % 2 == 0, "{s}");
+    assert!(nums.len().is_multiple_of(2), "{s}");
     nums.chunks(2).map(|c| [c[0], c[1]]).collect()
 }

@@ -8,7 +8,10 @@ use common::*;
 #[test]
 fn every_world_runs_to_its_step_limit_with_invariants_held() {
     let files = world_files();
-    assert!(files.len() >= 3, "expected the paper worlds, found {files:?}");
+    assert!(
+        files.len() >= 3,
+        "expected the paper worlds, found {files:?}"
+    );
     for path in files {
         let world = load_to_limit(&path);
         let limit = world.max_steps;
@@ -16,7 +19,12 @@ fn every_world_runs_to_its_step_limit_with_invariants_held() {
         let summary = gamenav::run_world(world, None, None, &mut [&mut inv])
             .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
         assert_eq!(summary.steps, limit, "{}", path.display());
-        assert_eq!(inv.frames, limit + 1, "{}: every frame observed", path.display());
+        assert_eq!(
+            inv.frames,
+            limit + 1,
+            "{}: every frame observed",
+            path.display()
+        );
         assert!(summary.games > 0);
         eprintln!(
             "{}: max speed {:.3}, deepest overlap robot {:.4} obstacle {:.4}",
@@ -39,7 +47,10 @@ fn paper_worlds_reach_their_goals() {
         let step = s
             .reached_step
             .unwrap_or_else(|| panic!("{name}: goal not reached in {limit} steps:\n{s}"));
-        assert!(s.last.reached && s.steps == step, "{name}: stops at the goal");
+        assert!(
+            s.last.reached && s.steps == step,
+            "{name}: stops at the goal"
+        );
         assert!(s.last.distance_to_goal < 1.0);
         eprintln!("{name}: reached at step {step}\n{s}");
     }
@@ -48,10 +59,28 @@ fn paper_worlds_reach_their_goals() {
 #[test]
 fn runs_are_deterministic() {
     let path = root().join("worlds/obstacle_field.ron");
-    let a = common::Capture { step: 120, positions: None };
-    let b = common::Capture { step: 120, positions: None };
+    let a = common::Capture {
+        step: 120,
+        positions: None,
+    };
+    let b = common::Capture {
+        step: 120,
+        positions: None,
+    };
     let (mut a, mut b) = (a, b);
-    gamenav::run_world(gamenav::world::load(&path).unwrap(), Some(120), None, &mut [&mut a]).unwrap();
-    gamenav::run_world(gamenav::world::load(&path).unwrap(), Some(120), None, &mut [&mut b]).unwrap();
+    gamenav::run_world(
+        gamenav::world::load(&path).unwrap(),
+        Some(120),
+        None,
+        &mut [&mut a],
+    )
+    .unwrap();
+    gamenav::run_world(
+        gamenav::world::load(&path).unwrap(),
+        Some(120),
+        None,
+        &mut [&mut b],
+    )
+    .unwrap();
     assert_eq!(a.positions.unwrap(), b.positions.unwrap());
 }

@@ -227,8 +227,18 @@ impl<'a> Game<'a> {
         let reach = self.params.tau + self.params.alpha;
         let r2 = reach * reach;
         let near = |q: &Vec2| (q - pa).norm_squared() < r2;
-        out.extend((0..self.p.len()).filter(|&b| b != a).map(|b| self.p[b]).filter(near));
-        out.extend(self.obstacles_of[a].iter().map(|&k| self.obstacles[k]).filter(near));
+        out.extend(
+            (0..self.p.len())
+                .filter(|&b| b != a)
+                .map(|b| self.p[b])
+                .filter(near),
+        );
+        out.extend(
+            self.obstacles_of[a]
+                .iter()
+                .map(|&k| self.obstacles[k])
+                .filter(near),
+        );
         let hard = out.len();
         if self.params.predictive_constraints {
             out.extend(
@@ -335,7 +345,11 @@ impl<'a> Game<'a> {
             if !on_circle {
                 let u = optimum - q;
                 let n = u.norm();
-                let dir = if n > 1e-12 { u / n } else { (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x()) };
+                let dir = if n > 1e-12 {
+                    u / n
+                } else {
+                    (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x())
+                };
                 consider(q + dir * tau);
                 for q2 in &qs[k + 1..] {
                     for y in circle_intersections(*q, tau, *q2, tau) {
@@ -350,7 +364,11 @@ impl<'a> Game<'a> {
         // A ring of directions at full and half step, and staying put.
         consider(pa);
         let k = pr.candidate_directions.max(1);
-        let base = if gn > 1e-12 { (-grad.y).atan2(-grad.x) } else { 0.0 };
+        let base = if gn > 1e-12 {
+            (-grad.y).atan2(-grad.x)
+        } else {
+            0.0
+        };
         let lengths: &[f64] = if on_circle { &[1.0] } else { &[1.0, 0.5] };
         for &f in lengths {
             for j in 0..k {
@@ -462,7 +480,12 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
 
 /// Robot i's cost J_i(y, x_-i) of Eq. (cost) in the game built from `obs`, with the
 /// neighbours' strategies `neighbour_strategies` (one per sensed neighbour, in order).
-pub fn own_cost(params: &GameParams, obs: &Observation, y: Vec2, neighbour_strategies: &[Vec2]) -> f64 {
+pub fn own_cost(
+    params: &GameParams,
+    obs: &Observation,
+    y: Vec2,
+    neighbour_strategies: &[Vec2],
+) -> f64 {
     let game = Game::new(params, obs);
     let x = strategies(obs, neighbour_strategies);
     game.cost_at(0, y, &x)

@@ -137,14 +137,15 @@ pub fn parse(text: &str, path: &Path) -> Result<World, WorldError> {
 }
 
 fn parse_with_seed(text: &str, path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
-    let mut file: WorldFile = ron::Options::default()
-        .from_str(text)
-        .map_err(|e| WorldError::Parse {
-            path: path.to_owned(),
-            line: e.span.start.line,
-            col: e.span.start.col,
-            message: e.code.to_string(),
-        })?;
+    let mut file: WorldFile =
+        ron::Options::default()
+            .from_str(text)
+            .map_err(|e| WorldError::Parse {
+                path: path.to_owned(),
+                line: e.span.start.line,
+                col: e.span.start.col,
+                message: e.code.to_string(),
+            })?;
     if let Some(seed) = seed {
         file.seed = seed;
     }
@@ -195,7 +196,10 @@ fn point(field: &str, p: P2) -> Check<Vec2> {
     if p.0.is_finite() && p.1.is_finite() {
         Ok(v2(p.0, p.1))
     } else {
-        bad(field, format!("must be a finite point, got ({}, {})", p.0, p.1))
+        bad(
+            field,
+            format!("must be a finite point, got ({}, {})", p.0, p.1),
+        )
     }
 }
 
@@ -204,7 +208,10 @@ fn count(field: &str, n: u64) -> Check<usize> {
         return bad(field, "the team is empty: at least one robot is needed");
     }
     if n as usize > MAX_ROBOTS || n > MAX_ROBOTS as u64 {
-        return bad(field, format!("{n} robots: at most {MAX_ROBOTS} are supported"));
+        return bad(
+            field,
+            format!("{n} robots: at most {MAX_ROBOTS} are supported"),
+        );
     }
     Ok(n as usize)
 }
@@ -360,7 +367,11 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
     if !METHODS.contains(&c.method.as_str()) {
         return bad(
             "controller.method",
-            format!("unknown method {:?}; known: {}", c.method, METHODS.join(", ")),
+            format!(
+                "unknown method {:?}; known: {}",
+                c.method,
+                METHODS.join(", ")
+            ),
         );
     }
     let game = GameParams {
@@ -374,7 +385,12 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         tolerance: positive("controller.tolerance", c.tolerance)?,
         max_iterations: match c.max_iterations {
             1..=1000 => c.max_iterations as u32,
-            n => return bad("controller.max_iterations", format!("must be 1 to 1000, got {n}")),
+            n => {
+                return bad(
+                    "controller.max_iterations",
+                    format!("must be 1 to 1000, got {n}"),
+                );
+            }
         },
         action: match c.action {
             ActionSpec::Unit => ActionRule::Unit,
@@ -392,7 +408,12 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         predictive_constraints: c.predictive_constraints,
         relaxation: match c.relaxation {
             r if r > 0.0 && r <= 1.0 => r,
-            r => return bad("controller.relaxation", format!("must be in (0, 1], got {r}")),
+            r => {
+                return bad(
+                    "controller.relaxation",
+                    format!("must be in (0, 1], got {r}"),
+                );
+            }
         },
     };
     if game.sensing_distance <= game.ideal_distance {
@@ -424,7 +445,9 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
             if d < radius {
                 return bad(
                     "team.start",
-                    format!("robot {i} starts inside or touching obstacle {k} (surface {d:.3} m from its centre, radius {radius})"),
+                    format!(
+                        "robot {i} starts inside or touching obstacle {k} (surface {d:.3} m from its centre, radius {radius})"
+                    ),
                 );
             }
         }
