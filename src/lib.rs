@@ -7,6 +7,7 @@
 //! observers ([`record::Recorder`], [`summary::Summary`]).
 
 pub mod controller;
+pub mod eval;
 pub mod geom;
 pub mod metrics;
 pub mod physics;
@@ -32,6 +33,20 @@ pub fn run_world(
     recording: Option<&Path>,
     extra: &mut [&mut dyn Observer],
 ) -> anyhow::Result<Summary> {
+    let method = world.method;
+    run_method(world, method, 0.0, max_steps, recording, extra)
+}
+
+/// Like [`run_world`], with `method` instead of the world's own and sensor noise `noise`
+/// (standard deviation as a fraction of the sensed distance).
+pub fn run_method(
+    world: World,
+    method: controller::Method,
+    noise: f64,
+    max_steps: Option<u64>,
+    recording: Option<&Path>,
+    extra: &mut [&mut dyn Observer],
+) -> anyhow::Result<Summary> {
     let steps = max_steps.unwrap_or(world.max_steps);
     let mut recorder = match recording {
         Some(path) => Some(record::Recorder::create(
@@ -43,7 +58,7 @@ pub fn run_world(
     };
     let mut summary = Summary::default();
     let start = Instant::now();
-    let mut sim = Simulation::new(world);
+    let mut sim = Simulation::with(world, method, noise);
     let result = {
         let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(extra.len() + 2);
         observers.push(&mut summary);
@@ -56,6 +71,16 @@ pub fn run_world(
         sim.run(steps, &mut observers)
     };
     summary.wall_time = start.elapsed().as_secs_f64();
+    summary.run = format!(
+        "method {}, sensor noise {}, {}",
+        method,
+        noise,
+        sim.world()
+            .instance
+            .map_or("the world file as written".to_owned(), |k| format!(
+                "instance {k}"
+            ))
+    );
     match (result, recorder) {
         (Ok(()), Some(r)) => {
             r.finish()?;

@@ -5,7 +5,30 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+use gamenav::controller::Method;
+use gamenav::eval::{self, Config, Plan, Shard};
 use gamenav::world::{self, WorldError};
+
+/// A bad command-line value found after parsing (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct BadArgument(String);
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    Method::parse(s).ok_or_else(|| {
+        let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+        format!("unknown method {s:?}; known: {}", known.join(", "))
+    })
+}
+
+fn parse_noise(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && (0.0..=10.0).contains(&x) => Ok(x),
+        _ => Err(format!(
+            "{s:?}: noise is a fraction of the sensed distance, from 0 to 10"
+        )),
+    }
+}
 
 /// gamenav: multi-robot navigation through distributed games, in rapier2d physics,
 /// recorded for the Rerun Viewer.
@@ -39,6 +62,61 @@ enum Command {
         /// Do not write a recording.
         #[arg(long)]
         no_record: bool,
+        /// Run randomised instance K of the world (see `randomize` in the world file)
+        /// instead of the file as written.
+        #[arg(long, value_name = "K")]
+        instance: Option<u64>,
+        /// Method to run instead of the world's own: game, game-no-cohesion,
+        /// game-no-obstacle, greedy, random.
+        #[arg(long, value_name = "M", value_parser = parse_method)]
+        method: Option<Method>,
+        /// Sensor noise: standard deviation of each sensed position, per axis, as a fraction
+        /// of the sensed distance (0.1 = 10%).
+        #[arg(long, value_name = "X", default_value = "0", value_parser = parse_noise)]
+        noise: f64,
+        /// Also write the run's row of runs.csv (with its header) to FILE.
+        #[arg(long, value_name = "FILE", requires = "instance")]
+        csv: Option<PathBuf>,
+    },
+    /// Evaluate methods over randomised instances of worlds, in parallel, and write
+    /// runs.csv, curves.csv, summary.md and figures into DIR.
+    ///
+    /// Without --methods and --noise it runs the paper's evaluation: the five methods
+    /// without noise and `game` with 10% noise. With either, it runs every method at every
+    /// noise level.
+    Eval {
+        /// World files [default: the three paper worlds].
+        #[arg(long, num_args = 1.., value_name = "W")]
+        worlds: Vec<PathBuf>,
+        /// Methods [default: the paper's five].
+        #[arg(long, num_args = 1.., value_name = "M", value_parser = parse_method)]
+        methods: Vec<Method>,
+        /// Sensor-noise levels [default: 0, and 0.1 for game].
+        #[arg(long, num_args = 1.., value_name = "X", value_parser = parse_noise)]
+        noise: Vec<f64>,
+        /// Instances per world and configuration.
+        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        runs: u64,
+        /// Output directory.
+        #[arg(long, default_value = "eval", value_name = "DIR")]
+        out: PathBuf,
+        /// Parallel jobs [default: the number of cores].
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
+        jobs: Option<u64>,
+        /// Run only the K-th of N interleaved shares of the run list (1 <= K <= N); combine
+        /// the shard directories with `gamenav merge`.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<Shard>,
+    },
+    /// Combine the output directories of `eval --shard` runs into the files an unsharded
+    /// evaluation writes.
+    Merge {
+        /// Shard directories.
+        #[arg(required = true, num_args = 1..)]
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "eval", value_name = "DIR")]
+        out: PathBuf,
     },
     /// Load and validate a world file, and print what it holds.
     Check {
@@ -59,7 +137,8 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.downcast_ref::<WorldError>().is_some() {
+            if e.downcast_ref::<WorldError>().is_some() || e.downcast_ref::<BadArgument>().is_some()
+            {
                 ExitCode::from(2)
             } else {
                 ExitCode::from(1)
@@ -84,14 +163,95 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             println!("{}", w.describe());
             Ok(())
         }
+        Command::Eval {
+            worlds,
+            methods,
+            noise,
+            runs,
+            out,
+            jobs,
+            shard,
+        } => {
+            let worlds = if worlds.is_empty() {
+                eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
+            } else {
+                worlds
+            };
+            let configs = if methods.is_empty() && noise.is_empty() {
+                eval::paper_configs()
+            } else {
+                let methods = if methods.is_empty() {
+                    Method::ALL.to_vec()
+                } else {
+                    methods
+                };
+                let noise = if noise.is_empty() { vec![0.0] } else { noise };
+                methods
+                    .iter()
+                    .flat_map(|&method| noise.iter().map(move |&noise| Config { method, noise }))
+                    .collect()
+            };
+            let jobs = jobs
+                .map(|j| j as usize)
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let opts = eval::Options {
+                plan: Plan {
+                    worlds,
+                    configs,
+                    runs,
+                },
+                out: out.clone(),
+                jobs,
+                shard,
+                progress_bar: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            let s = eval::evaluate(&opts)?;
+            println!(
+                "eval: {} runs, {} robot control steps in {:.1} s wall ({:.0} robot-steps/s, {:.1} runs/s, {} jobs)",
+                s.runs,
+                s.robot_steps,
+                s.wall,
+                s.robot_steps as f64 / s.wall.max(1e-9),
+                s.runs as f64 / s.wall.max(1e-9),
+                jobs
+            );
+            if shard.is_some() {
+                println!(
+                    "eval: shard written to {}; combine shards with `gamenav merge`",
+                    out.display()
+                );
+            } else {
+                println!(
+                    "eval: wrote {}/runs.csv, curves.csv, summary.md, figures/",
+                    out.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Merge { dirs, out } => {
+            eval::merge(&dirs, &out)?;
+            println!(
+                "merge: wrote {}/runs.csv, curves.csv, summary.md, figures/",
+                out.display()
+            );
+            Ok(())
+        }
         Command::Run {
             world,
             out,
             seed,
             steps,
             no_record,
+            instance,
+            method,
+            noise,
+            csv,
         } => {
-            let w = world::load_with_seed(&world, seed)?;
+            let mut w = world::load_with_seed(&world, seed)?;
+            if let Some(k) = instance {
+                w = w.instance(k).map_err(BadArgument)?;
+            }
+            let method = method.unwrap_or(w.method);
             let recording = if no_record {
                 None
             } else {
@@ -103,8 +263,21 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 }
                 Some(path)
             };
-            let summary = gamenav::run_world(w, steps, recording.as_deref(), &mut [])?;
+            let mut row = eval::RunObserverHandle::new(&w, method, noise);
+            let summary = gamenav::run_method(
+                w,
+                method,
+                noise,
+                steps,
+                recording.as_deref(),
+                &mut [&mut row],
+            )?;
             println!("{summary}");
+            if let Some(path) = csv {
+                let text = format!("{}\n{}\n", eval::table::HEADER, row.finish().to_csv());
+                std::fs::write(&path, text)
+                    .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+            }
             if let Some(path) = recording {
                 let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
                 println!(

@@ -34,6 +34,8 @@ pub struct ContactReport {
     pub robot_obstacle: u32,
     /// Pairs that came into contact during this control step.
     pub started: u32,
+    /// Of those, robot-robot pairs.
+    pub started_robot_robot: u32,
     /// Deepest penetration seen, m (0 when nothing touched).
     pub deepest_penetration: f64,
     /// The pairs in contact (sorted).
@@ -189,6 +191,9 @@ impl Physics {
             for pair in &now {
                 if !self.touching.contains(pair) {
                     report.started += 1;
+                    if matches!(pair, ContactPairId::Robots(..)) {
+                        report.started_robot_robot += 1;
+                    }
                 }
                 seen.insert(*pair);
             }

@@ -3,13 +3,16 @@
 //! Observers (the recorder, the summary, test invariant checkers) receive every finished
 //! frame and never reach back into the simulation.
 
-use crate::controller::game::GameController;
-use crate::controller::{Controller, Decision};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::controller::{Controller, Decision, Method, Observation};
 use crate::geom::Vec2;
 use crate::metrics::{self, Metrics};
 use crate::physics::{ContactReport, Physics, QuarantineError};
 use crate::sensing;
-use crate::world::World;
+use crate::world::{World, stream_seed, streams};
 
 /// One finished control step (frame 0 is the initial state, before any decision).
 #[derive(Clone, Debug)]
@@ -52,6 +55,10 @@ pub struct Simulation {
     world: World,
     physics: Physics,
     controller: Box<dyn Controller>,
+    method: Method,
+    noise: f64,
+    noise_seed: u64,
+    controller_seed: u64,
     step: u64,
     positions: Vec<Vec2>,
     velocities: Vec<Vec2>,
@@ -60,27 +67,48 @@ pub struct Simulation {
     metrics: Metrics,
 }
 
-/// The controller a world names.
-pub fn controller_for(world: &World) -> Box<dyn Controller> {
-    // Validation admits only the methods in `world::METHODS`; "game" is the only one yet.
-    Box::new(GameController {
-        params: world.game.clone(),
-        control_period: world.control_period,
-        max_speed: world.team.max_speed,
-    })
+/// A robot's own random stream for one step of one of the run's streams: a pure function
+/// of (stream seed, step, robot), so results do not depend on the order robots are visited.
+fn step_rng(seed: u64, step: u64, robot: usize) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(stream_seed(seed, Some(step), robot as u64))
+}
+
+/// Perturbs every sensed position of `obs` by Gaussian noise whose standard deviation, per
+/// axis, is `noise` times the sensed distance.
+pub fn add_sensor_noise(obs: &mut Observation, noise: f64, rng: &mut ChaCha8Rng) {
+    let p = obs.position;
+    for q in obs.neighbours.iter_mut().chain(obs.obstacles.iter_mut()) {
+        let sd = noise * (*q - p).norm();
+        let dx: f64 = StandardNormal.sample(rng);
+        let dy: f64 = StandardNormal.sample(rng);
+        *q += Vec2::new(dx, dy) * sd;
+    }
 }
 
 impl Simulation {
-    /// Builds the physics of `world` and measures the initial frame.
+    /// Builds the physics of `world` with the world's own method and no sensor noise.
     pub fn new(world: World) -> Self {
+        let method = world.method;
+        Self::with(world, method, 0.0)
+    }
+
+    /// Builds the physics of `world`, run by `method` with sensor noise `noise` (a fraction
+    /// of the sensed distance), and measures the initial frame.
+    pub fn with(world: World, method: Method, noise: f64) -> Self {
         let physics = Physics::new(&world);
-        let controller = controller_for(&world);
+        let controller = method.controller(&world.game, world.control_period, world.team.max_speed);
+        let noise_seed = stream_seed(world.seed, world.instance, streams::NOISE);
+        let controller_seed = stream_seed(world.seed, world.instance, streams::CONTROLLER);
         let positions = physics.positions();
         let velocities = physics.velocities();
         let mut sim = Self {
             world,
             physics,
             controller,
+            method,
+            noise,
+            noise_seed,
+            controller_seed,
             step: 0,
             positions,
             velocities,
@@ -95,6 +123,16 @@ impl Simulation {
     /// The world being simulated.
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// The method running the robots.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// The sensor noise level.
+    pub fn noise(&self) -> f64 {
+        self.noise
     }
 
     /// Simulated time, s.
@@ -141,14 +179,22 @@ impl Simulation {
         let w = &self.world;
         self.decisions = (0..self.positions.len())
             .map(|i| {
-                let obs = sensing::observe(
+                let mut obs = sensing::observe(
                     &self.positions,
                     &w.obstacles,
                     i,
                     goal,
                     w.game.sensing_distance,
                 );
-                self.controller.decide(&obs)
+                if self.noise > 0.0 {
+                    add_sensor_noise(
+                        &mut obs,
+                        self.noise,
+                        &mut step_rng(self.noise_seed, self.step, i),
+                    );
+                }
+                self.controller
+                    .decide(&obs, &mut step_rng(self.controller_seed, self.step, i))
             })
             .collect();
         let targets: Vec<Vec2> = self.decisions.iter().map(|d| d.velocity).collect();

@@ -22,6 +22,8 @@ pub struct MetricMeans {
 #[derive(Clone, Debug, Default)]
 pub struct Summary {
     pub world: String,
+    /// "method, noise, instance" of the run.
+    pub run: String,
     pub robots: usize,
     /// Control steps taken.
     pub steps: u64,

@@ -66,7 +66,7 @@ fn lone_robot_without_cohesion_or_obstacle_terms_heads_straight_to_the_goal() {
             goal,
             ..Default::default()
         };
-        let d = c.decide(&obs);
+        let d = c.decide(&obs, &mut ChaCha8Rng::seed_from_u64(0));
         let dir = goal / goal.norm();
         let v = d.velocity;
         assert!(
@@ -258,7 +258,7 @@ fn degenerate_games_stay_finite() {
         },
     ];
     for obs in &cases {
-        let d = c.decide(obs);
+        let d = c.decide(obs, &mut ChaCha8Rng::seed_from_u64(0));
         assert!(
             d.velocity.x.is_finite() && d.velocity.y.is_finite(),
             "{obs:?}: {d:?}"

@@ -99,13 +99,10 @@ pub struct GameController {
 }
 
 impl Controller for GameController {
-    fn decide(&self, obs: &Observation) -> Decision {
+    fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
         let (strategy, diagnostics) = solve(&self.params, obs, false);
-        let mut velocity = (strategy - obs.position) / self.control_period;
-        let speed = velocity.norm();
-        if speed > self.max_speed {
-            velocity *= self.max_speed / speed;
-        }
+        let velocity =
+            super::velocity_towards(obs.position, strategy, self.control_period, self.max_speed);
         Decision {
             strategy,
             velocity,
@@ -476,6 +473,44 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     diag.fallback = own.fallback;
     diag.nash_residual = game.residual(&x);
     (x[0], diag)
+}
+
+/// The feasible strategy nearest to `target` in the game's strategy set: the step disk of
+/// radius alpha around the robot, outside tau of every sensed neighbour and obstacle point
+/// (staying put, or breaking the constraints least, when nothing closer is feasible). The
+/// baselines move this way; diagnostics report a one-player game.
+pub fn constrained_step(
+    params: &GameParams,
+    obs: &Observation,
+    target: Vec2,
+) -> (Vec2, GameDiagnostics) {
+    let single = GameParams {
+        beta1: 1.0,
+        beta2: 0.0,
+        beta3: 0.0,
+        predictive_constraints: false,
+        action: ActionRule::Clamped,
+        ..params.clone()
+    };
+    let view = Observation {
+        goal: target,
+        ..obs.clone()
+    };
+    let game = Game::new(&single, &view);
+    let mut scratch = Vec::new();
+    let own = game.best_response(0, &game.p, &mut scratch);
+    let diag = GameDiagnostics {
+        players: 1,
+        obstacles: obs.obstacles.len() as u32,
+        iterations: 1,
+        converged: true,
+        nash_residual: game.gradient_at(0, own.strategy, &game.p).norm(),
+        active_constraints: own.broken,
+        fallback: own.fallback,
+        stable: true,
+        residual_trace: Vec::new(),
+    };
+    (own.strategy, diag)
 }
 
 /// Robot i's cost J_i(y, x_-i) of Eq. (cost) in the game built from `obs`, with the

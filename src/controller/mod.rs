@@ -3,6 +3,7 @@
 //! This module imports neither rapier nor rerun: a controller sees only its own
 //! [`Observation`] and is unit-tested without physics.
 
+pub mod baselines;
 pub mod game;
 
 use crate::geom::Vec2;
@@ -72,6 +73,108 @@ pub struct Decision {
 
 /// The one interface every method implements.
 pub trait Controller: Send + Sync {
-    /// Decides one robot's velocity target from its observation.
-    fn decide(&self, obs: &Observation) -> Decision;
+    /// Decides one robot's velocity target from its observation. `rng` is this robot's own
+    /// stream for this step (used by randomised methods only).
+    fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision;
+}
+
+/// The methods a world file or the command line can name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Method {
+    /// The paper's full game.
+    Game,
+    /// The game with beta2 = 0.
+    GameNoCohesion,
+    /// The game with beta3 = 0.
+    GameNoObstacle,
+    /// Straight towards the goal, within the game's collision-free strategy set.
+    Greedy,
+    /// A random direction each step, within the game's collision-free strategy set.
+    Random,
+}
+
+impl Method {
+    /// Every method, in the order tables list them.
+    pub const ALL: [Method; 5] = [
+        Method::Game,
+        Method::GameNoCohesion,
+        Method::GameNoObstacle,
+        Method::Greedy,
+        Method::Random,
+    ];
+
+    /// The method's name in world files, on the command line and in outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Game => "game",
+            Method::GameNoCohesion => "game-no-cohesion",
+            Method::GameNoObstacle => "game-no-obstacle",
+            Method::Greedy => "greedy",
+            Method::Random => "random",
+        }
+    }
+
+    /// The method called `name`.
+    pub fn parse(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// The controller this method runs with the world's game parameters.
+    pub fn controller(
+        self,
+        params: &game::GameParams,
+        control_period: f64,
+        max_speed: f64,
+    ) -> Box<dyn Controller> {
+        let game = |params: game::GameParams| -> Box<dyn Controller> {
+            Box::new(game::GameController {
+                params,
+                control_period,
+                max_speed,
+            })
+        };
+        match self {
+            Method::Game => game(params.clone()),
+            Method::GameNoCohesion => game(game::GameParams {
+                beta2: 0.0,
+                ..params.clone()
+            }),
+            Method::GameNoObstacle => game(game::GameParams {
+                beta3: 0.0,
+                ..params.clone()
+            }),
+            Method::Greedy => Box::new(baselines::Greedy {
+                params: params.clone(),
+                control_period,
+                max_speed,
+            }),
+            Method::Random => Box::new(baselines::RandomWalk {
+                params: params.clone(),
+                control_period,
+                max_speed,
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The velocity that reaches `strategy` from `position` in one control period, clipped to
+/// `max_speed`.
+pub fn velocity_towards(
+    position: Vec2,
+    strategy: Vec2,
+    control_period: f64,
+    max_speed: f64,
+) -> Vec2 {
+    let mut v = (strategy - position) / control_period;
+    let speed = v.norm();
+    if speed > max_speed {
+        v *= max_speed / speed;
+    }
+    v
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::controller::Method;
 use crate::controller::game::{ActionRule, GameParams};
 use crate::geom::{Shape, Vec2, v2};
 use schema::*;
@@ -97,13 +98,45 @@ pub struct World {
     pub goal: Goal,
     pub reach_threshold: f64,
     pub obstacles: Vec<Shape>,
-    /// Controller name.
-    pub method: String,
+    /// The method the world names (the command line may replace it).
+    pub method: Method,
     pub game: GameParams,
+    /// Ranges of randomised instances.
+    pub randomize: Randomize,
+    /// The instance this world is (None: the file as written).
+    pub instance: Option<u64>,
 }
 
-/// Controllers a world may name.
-pub const METHODS: &[&str] = &["game"];
+/// Checked ranges of randomised instances (see [`schema::RandomizeSpec`]); angles in radians.
+#[derive(Clone, Debug, Default)]
+pub struct Randomize {
+    pub start_offset: Vec2,
+    pub start_rotation: f64,
+    pub robot_jitter: f64,
+    pub obstacle_offset: Vec2,
+    pub obstacle_rotation: f64,
+    pub goal_offset: Vec2,
+}
+
+/// A seed for stream `stream` of instance `instance` of a world seeded `seed`: the world's
+/// random streams (instance generation, sensor noise, controllers) never share numbers.
+pub fn stream_seed(seed: u64, instance: Option<u64>, stream: u64) -> u64 {
+    // SplitMix64 finaliser over the combined inputs.
+    let mut z =
+        seed ^ instance.map_or(0x9e37_79b9_7f4a_7c15, |k| {
+            k.wrapping_mul(0xbf58_476d_1ce4_e5b9)
+        }) ^ stream.wrapping_mul(0x94d0_49bb_1331_11eb);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Stream numbers of [`stream_seed`].
+pub mod streams {
+    pub const INSTANCE: u64 = 1;
+    pub const NOISE: u64 = 2;
+    pub const CONTROLLER: u64 = 3;
+}
 
 /// Reads, parses and validates the world file at `path`.
 pub fn load(path: &Path) -> Result<World, WorldError> {
@@ -364,16 +397,13 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
     }
 
     let c = &f.controller;
-    if !METHODS.contains(&c.method.as_str()) {
+    let Some(method) = Method::parse(&c.method) else {
+        let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
         return bad(
             "controller.method",
-            format!(
-                "unknown method {:?}; known: {}",
-                c.method,
-                METHODS.join(", ")
-            ),
+            format!("unknown method {:?}; known: {}", c.method, known.join(", ")),
         );
-    }
+    };
     let game = GameParams {
         alpha: positive("controller.alpha", c.alpha)?,
         beta1: non_negative("controller.beta1", c.beta1)?,
@@ -426,7 +456,59 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         );
     }
 
-    // Robots must start apart from each other and outside every obstacle.
+    let r = &f.randomize;
+    let randomize = Randomize {
+        start_offset: non_negative_point("randomize.start_offset", r.start_offset)?,
+        start_rotation: non_negative("randomize.start_rotation_deg", r.start_rotation_deg)?
+            .to_radians(),
+        robot_jitter: non_negative("randomize.robot_jitter", r.robot_jitter)?,
+        obstacle_offset: non_negative_point("randomize.obstacle_offset", r.obstacle_offset)?,
+        obstacle_rotation: non_negative(
+            "randomize.obstacle_rotation_deg",
+            r.obstacle_rotation_deg,
+        )?
+        .to_radians(),
+        goal_offset: non_negative_point("randomize.goal_offset", r.goal_offset)?,
+    };
+
+    check_placement(&start, radius, &obstacles)?;
+
+    let name = if f.name.is_empty() {
+        default_name.to_owned()
+    } else {
+        f.name.clone()
+    };
+    Ok(World {
+        name,
+        seed: f.seed,
+        physics_dt,
+        control_period,
+        substeps: substeps as u32,
+        max_steps: s.max_steps,
+        stop_at_goal: s.stop_at_goal,
+        team: Team {
+            start,
+            radius,
+            mass,
+            max_speed,
+            max_acceleration,
+        },
+        goal,
+        reach_threshold,
+        obstacles,
+        method,
+        game,
+        randomize,
+        instance: None,
+    })
+}
+
+fn non_negative_point(field: &str, p: P2) -> Check<Vec2> {
+    Ok(v2(non_negative(field, p.0)?, non_negative(field, p.1)?))
+}
+
+/// Robots must start apart from each other and outside every obstacle.
+fn check_placement(start: &[Vec2], radius: f64, obstacles: &[Shape]) -> Check<()> {
     for (i, p) in start.iter().enumerate() {
         for (j, q) in start.iter().enumerate().take(i) {
             let d = (p - q).norm();
@@ -453,35 +535,95 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         }
     }
 
-    let name = if f.name.is_empty() {
-        default_name.to_owned()
-    } else {
-        f.name.clone()
-    };
-    Ok(World {
-        name,
-        seed: f.seed,
-        physics_dt,
-        control_period,
-        substeps: substeps as u32,
-        max_steps: s.max_steps,
-        stop_at_goal: s.stop_at_goal,
-        team: Team {
-            start,
-            radius,
-            mass,
-            max_speed,
-            max_acceleration,
-        },
-        goal,
-        reach_threshold,
-        obstacles,
-        method: c.method.clone(),
-        game,
-    })
+    Ok(())
 }
 
+/// Attempts at drawing an instance whose robots start clear of each other and of the
+/// obstacles before giving up.
+const INSTANCE_ATTEMPTS: u64 = 1000;
+
 impl World {
+    /// Instance `k` of this world: the start, obstacles and goal moved within the world's
+    /// `randomize` ranges by draws that depend only on (world file, k). The same for every
+    /// method and noise level. Draws that would make robots overlap each other or an
+    /// obstacle are redrawn.
+    pub fn instance(&self, k: u64) -> Result<World, String> {
+        let r = &self.randomize;
+        let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.seed, Some(k), streams::INSTANCE));
+        let sym = |rng: &mut ChaCha8Rng, x: f64| {
+            if x > 0.0 {
+                rng.random_range(-x..=x)
+            } else {
+                0.0
+            }
+        };
+        for _ in 0..INSTANCE_ATTEMPTS {
+            let offset = v2(
+                sym(&mut rng, r.start_offset.x),
+                sym(&mut rng, r.start_offset.y),
+            );
+            let rot = sym(&mut rng, r.start_rotation);
+            let c = crate::metrics::centroid(&self.team.start);
+            let start: Vec<Vec2> = self
+                .team
+                .start
+                .iter()
+                .map(|p| {
+                    let j = v2(sym(&mut rng, r.robot_jitter), sym(&mut rng, r.robot_jitter));
+                    c + crate::geom::rotate(p - c, rot) + offset + j
+                })
+                .collect();
+            let obstacles: Vec<Shape> = self
+                .obstacles
+                .iter()
+                .map(|o| {
+                    let d = v2(
+                        sym(&mut rng, r.obstacle_offset.x),
+                        sym(&mut rng, r.obstacle_offset.y),
+                    );
+                    match o {
+                        Shape::Disk { center, radius } => Shape::Disk {
+                            center: center + d,
+                            radius: *radius,
+                        },
+                        Shape::Rect {
+                            center,
+                            half_extents,
+                            angle,
+                        } => Shape::Rect {
+                            center: center + d,
+                            half_extents: *half_extents,
+                            angle: angle + sym(&mut rng, r.obstacle_rotation),
+                        },
+                    }
+                })
+                .collect();
+            let g = v2(
+                sym(&mut rng, r.goal_offset.x),
+                sym(&mut rng, r.goal_offset.y),
+            );
+            let goal = match &self.goal {
+                Goal::Fixed(p) => Goal::Fixed(p + g),
+                Goal::Moving { waypoints, speed } => Goal::Moving {
+                    waypoints: waypoints.iter().map(|w| w + g).collect(),
+                    speed: *speed,
+                },
+            };
+            if check_placement(&start, self.team.radius, &obstacles).is_ok() {
+                let mut w = self.clone();
+                w.team.start = start;
+                w.obstacles = obstacles;
+                w.goal = goal;
+                w.instance = Some(k);
+                return Ok(w);
+            }
+        }
+        Err(format!(
+            "world {:?}: no placement of instance {k} within {INSTANCE_ATTEMPTS} draws keeps the robots clear of each other and the obstacles; narrow the randomize ranges",
+            self.name
+        ))
+    }
+
     /// Number of robots.
     pub fn robot_count(&self) -> usize {
         self.team.start.len()

@@ -32,6 +32,36 @@ pub struct WorldFile {
     pub obstacles: Vec<ObstacleSpec>,
     /// The controller every robot runs.
     pub controller: ControllerSpec,
+    /// How instances of this world vary (`gamenav run --instance K`, `gamenav eval`).
+    /// Default: no variation.
+    #[serde(default)]
+    pub randomize: RandomizeSpec,
+}
+
+/// Ranges of the randomised instances: each offset is drawn uniformly in [-x, x] x [-y, y].
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomizeSpec {
+    /// Offset of the whole starting formation, m. Default (0, 0).
+    #[serde(default)]
+    pub start_offset: P2,
+    /// Rotation of the starting formation about its centroid, up to this many degrees either
+    /// way. Default 0.
+    #[serde(default)]
+    pub start_rotation_deg: f64,
+    /// Extra offset of each robot, up to this many metres in x and y. Default 0.
+    #[serde(default)]
+    pub robot_jitter: f64,
+    /// Offset of each obstacle, m. Default (0, 0).
+    #[serde(default)]
+    pub obstacle_offset: P2,
+    /// Rotation of each square or rectangle, up to this many degrees either way. Default 0.
+    #[serde(default)]
+    pub obstacle_rotation_deg: f64,
+    /// Offset of the goal (every waypoint of a moving goal by the same amount), m.
+    /// Default (0, 0).
+    #[serde(default)]
+    pub goal_offset: P2,
 }
 
 /// Time stepping.

@@ -1,0 +1,320 @@
+//! One run's row of `runs.csv`, and the per-world tables of `summary.md` computed from rows.
+
+use anyhow::Context;
+
+use super::{Plan, fmt_num};
+use crate::controller::Method;
+use crate::sim::Frame;
+use crate::world::World;
+
+/// Columns of `runs.csv`.
+pub const HEADER: &str = "world,instance,method,noise,reached,step_reached,steps,\
+final_cohesion,mean_cohesion,mean_abs_cohesion_error,\
+final_connectivity,mean_connectivity,\
+final_nearest_obstacle,mean_nearest_obstacle,min_nearest_obstacle,\
+final_distance_to_goal,mean_distance_to_goal,\
+contacts_robot_robot,contacts_robot_obstacle,robot_robot_pair_steps,robot_obstacle_pair_steps,\
+deepest_penetration,iterations_mean,iterations_max,max_nash_residual,stability_failures";
+
+/// One run, as `runs.csv` holds it. Means are over the frames after the initial one;
+/// contacts count contacts that began; `min_nearest_obstacle` is the smallest
+/// surface-to-surface distance of any robot to any obstacle over the run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunRecord {
+    pub world: String,
+    pub instance: u64,
+    pub method: Method,
+    pub noise: f64,
+    pub reached: bool,
+    pub step_reached: Option<u64>,
+    pub steps: u64,
+    pub final_cohesion: f64,
+    pub mean_cohesion: f64,
+    pub mean_abs_cohesion_error: f64,
+    pub final_connectivity: f64,
+    pub mean_connectivity: f64,
+    pub final_nearest_obstacle: f64,
+    pub mean_nearest_obstacle: f64,
+    pub min_nearest_obstacle: f64,
+    pub final_distance_to_goal: f64,
+    pub mean_distance_to_goal: f64,
+    pub contacts_robot_robot: u64,
+    pub contacts_robot_obstacle: u64,
+    pub robot_robot_pair_steps: u64,
+    pub robot_obstacle_pair_steps: u64,
+    pub deepest_penetration: f64,
+    pub iterations_mean: f64,
+    pub iterations_max: u64,
+    pub max_nash_residual: f64,
+    pub stability_failures: u64,
+    /// Running sums (not written).
+    games: u64,
+    iterations_total: u64,
+    frames: u64,
+}
+
+impl RunRecord {
+    /// An empty record for the run's identity.
+    pub fn new(world: &str, instance: u64, method: Method, noise: f64) -> Self {
+        Self {
+            world: world.to_owned(),
+            instance,
+            method,
+            noise,
+            reached: false,
+            step_reached: None,
+            steps: 0,
+            final_cohesion: 0.0,
+            mean_cohesion: 0.0,
+            mean_abs_cohesion_error: 0.0,
+            final_connectivity: 0.0,
+            mean_connectivity: 0.0,
+            final_nearest_obstacle: f64::INFINITY,
+            mean_nearest_obstacle: 0.0,
+            min_nearest_obstacle: f64::INFINITY,
+            final_distance_to_goal: 0.0,
+            mean_distance_to_goal: 0.0,
+            contacts_robot_robot: 0,
+            contacts_robot_obstacle: 0,
+            robot_robot_pair_steps: 0,
+            robot_obstacle_pair_steps: 0,
+            deepest_penetration: 0.0,
+            iterations_mean: 0.0,
+            iterations_max: 0,
+            max_nash_residual: 0.0,
+            stability_failures: 0,
+            games: 0,
+            iterations_total: 0,
+            frames: 0,
+        }
+    }
+
+    /// Folds one frame in.
+    pub fn observe(&mut self, _world: &World, f: &Frame, ideal_distance: f64) {
+        let m = &f.metrics;
+        self.final_cohesion = m.cohesion;
+        self.final_connectivity = m.connectivity;
+        self.final_nearest_obstacle = m.nearest_obstacle_mean;
+        self.final_distance_to_goal = m.distance_to_goal;
+        self.min_nearest_obstacle = self.min_nearest_obstacle.min(m.nearest_obstacle_min);
+        if f.step == 0 {
+            return;
+        }
+        self.steps = f.step;
+        if m.reached && self.step_reached.is_none() {
+            self.step_reached = Some(f.step);
+            self.reached = true;
+        }
+        self.frames += 1;
+        let k = self.frames as f64;
+        let upd = |mean: &mut f64, x: f64| *mean += (x - *mean) / k;
+        upd(&mut self.mean_cohesion, m.cohesion);
+        upd(
+            &mut self.mean_abs_cohesion_error,
+            (m.cohesion - ideal_distance).abs(),
+        );
+        upd(&mut self.mean_connectivity, m.connectivity);
+        upd(&mut self.mean_nearest_obstacle, m.nearest_obstacle_mean);
+        upd(&mut self.mean_distance_to_goal, m.distance_to_goal);
+        let c = f.contacts;
+        self.contacts_robot_robot += c.started_robot_robot as u64;
+        self.contacts_robot_obstacle += (c.started - c.started_robot_robot) as u64;
+        self.robot_robot_pair_steps += c.robot_robot as u64;
+        self.robot_obstacle_pair_steps += c.robot_obstacle as u64;
+        self.deepest_penetration = self.deepest_penetration.max(c.deepest_penetration);
+        for d in f.decisions {
+            let g = &d.diagnostics;
+            self.games += 1;
+            self.iterations_total += g.iterations as u64;
+            self.iterations_max = self.iterations_max.max(g.iterations as u64);
+            self.max_nash_residual = self.max_nash_residual.max(g.nash_residual);
+            self.stability_failures += (!g.stable) as u64;
+        }
+    }
+
+    /// Completes the derived fields once the run has ended.
+    pub fn finish(&mut self) {
+        self.iterations_mean = if self.games > 0 {
+            self.iterations_total as f64 / self.games as f64
+        } else {
+            0.0
+        };
+    }
+
+    /// The row, in [`HEADER`]'s column order; numbers in their shortest exact form.
+    pub fn to_csv(&self) -> String {
+        let f = fmt_num;
+        [
+            self.world.clone(),
+            self.instance.to_string(),
+            self.method.to_string(),
+            f(self.noise),
+            self.reached.to_string(),
+            self.step_reached.map_or(String::new(), |s| s.to_string()),
+            self.steps.to_string(),
+            f(self.final_cohesion),
+            f(self.mean_cohesion),
+            f(self.mean_abs_cohesion_error),
+            f(self.final_connectivity),
+            f(self.mean_connectivity),
+            f(self.final_nearest_obstacle),
+            f(self.mean_nearest_obstacle),
+            f(self.min_nearest_obstacle),
+            f(self.final_distance_to_goal),
+            f(self.mean_distance_to_goal),
+            self.contacts_robot_robot.to_string(),
+            self.contacts_robot_obstacle.to_string(),
+            self.robot_robot_pair_steps.to_string(),
+            self.robot_obstacle_pair_steps.to_string(),
+            f(self.deepest_penetration),
+            f(self.iterations_mean),
+            self.iterations_max.to_string(),
+            f(self.max_nash_residual),
+            self.stability_failures.to_string(),
+        ]
+        .join(",")
+    }
+
+    /// Reads a row written by [`Self::to_csv`].
+    pub fn from_csv(line: &str) -> anyhow::Result<Self> {
+        let v: Vec<&str> = line.split(',').collect();
+        let columns = HEADER.split(',').count();
+        anyhow::ensure!(
+            v.len() == columns,
+            "{} columns, expected {columns}",
+            v.len()
+        );
+        let num = |i: usize| -> anyhow::Result<f64> {
+            v[i].parse::<f64>()
+                .with_context(|| format!("column {i}: {:?} is not a number", v[i]))
+        };
+        let int = |i: usize| -> anyhow::Result<u64> {
+            v[i].parse::<u64>()
+                .with_context(|| format!("column {i}: {:?} is not a count", v[i]))
+        };
+        let mut r = RunRecord::new(
+            v[0],
+            int(1)?,
+            Method::parse(v[2]).with_context(|| format!("unknown method {:?}", v[2]))?,
+            num(3)?,
+        );
+        r.reached = v[4] == "true";
+        r.step_reached = if v[5].is_empty() { None } else { Some(int(5)?) };
+        r.steps = int(6)?;
+        r.final_cohesion = num(7)?;
+        r.mean_cohesion = num(8)?;
+        r.mean_abs_cohesion_error = num(9)?;
+        r.final_connectivity = num(10)?;
+        r.mean_connectivity = num(11)?;
+        r.final_nearest_obstacle = num(12)?;
+        r.mean_nearest_obstacle = num(13)?;
+        r.min_nearest_obstacle = num(14)?;
+        r.final_distance_to_goal = num(15)?;
+        r.mean_distance_to_goal = num(16)?;
+        r.contacts_robot_robot = int(17)?;
+        r.contacts_robot_obstacle = int(18)?;
+        r.robot_robot_pair_steps = int(19)?;
+        r.robot_obstacle_pair_steps = int(20)?;
+        r.deepest_penetration = num(21)?;
+        r.iterations_mean = num(22)?;
+        r.iterations_max = int(23)?;
+        r.max_nash_residual = num(24)?;
+        r.stability_failures = int(25)?;
+        Ok(r)
+    }
+}
+
+/// One method's line of a world's table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TableRow {
+    pub label: String,
+    pub runs: usize,
+    pub success_rate: f64,
+    /// Mean over the successful runs.
+    pub steps_to_goal: Option<f64>,
+    pub mean_abs_cohesion_error: f64,
+    pub mean_connectivity: f64,
+    pub min_nearest_obstacle: f64,
+    pub robot_robot_contacts_per_run: f64,
+    pub robot_obstacle_contacts_per_run: f64,
+    pub runs_with_robot_contact: usize,
+}
+
+/// The table of one world: one row per configuration of the plan, from its records.
+pub fn world_table(plan: &Plan, world: &str, records: &[RunRecord]) -> Vec<TableRow> {
+    plan.configs
+        .iter()
+        .map(|c| {
+            let rs: Vec<&RunRecord> = records
+                .iter()
+                .filter(|r| r.world == world && r.method == c.method && r.noise == c.noise)
+                .collect();
+            let n = rs.len().max(1) as f64;
+            let ok: Vec<&&RunRecord> = rs.iter().filter(|r| r.reached).collect();
+            let mean = |f: &dyn Fn(&RunRecord) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
+            TableRow {
+                label: c.label(),
+                runs: rs.len(),
+                success_rate: 100.0 * ok.len() as f64 / n,
+                steps_to_goal: (!ok.is_empty()).then(|| {
+                    ok.iter()
+                        .map(|r| r.step_reached.unwrap_or(r.steps) as f64)
+                        .sum::<f64>()
+                        / ok.len() as f64
+                }),
+                mean_abs_cohesion_error: mean(&|r| r.mean_abs_cohesion_error),
+                mean_connectivity: mean(&|r| r.mean_connectivity),
+                min_nearest_obstacle: rs
+                    .iter()
+                    .map(|r| r.min_nearest_obstacle)
+                    .fold(f64::INFINITY, f64::min),
+                robot_robot_contacts_per_run: mean(&|r| r.contacts_robot_robot as f64),
+                robot_obstacle_contacts_per_run: mean(&|r| r.contacts_robot_obstacle as f64),
+                runs_with_robot_contact: rs.iter().filter(|r| r.contacts_robot_robot > 0).count(),
+            }
+        })
+        .collect()
+}
+
+/// `summary.md`: per world, a table of the configurations.
+pub fn summary_markdown(
+    plan: &Plan,
+    names: &[String],
+    ideal: &[f64],
+    records: &[RunRecord],
+) -> String {
+    let mut s = String::from("# gamenav evaluation\n\n");
+    s += &format!(
+        "{} instances per world and configuration. Success: the team's centroid within T of \
+         the goal before the step limit. Steps to goal: mean over successful runs. |cohesion - R|: \
+         mean over runs of the run's mean. Min nearest obstacle: smallest robot-obstacle surface \
+         distance in any run. Contacts: contacts that began, per run.\n\n",
+        plan.runs
+    );
+    for (w, name) in names.iter().enumerate() {
+        s += &format!("## {name} (R = {})\n\n", fmt_num(ideal[w]));
+        s += "| method | runs | success | steps to goal | mean abs(cohesion - R) (m) | mean connectivity (%) | min nearest obstacle (m) | robot-robot contacts / run | runs with robot-robot contact | robot-obstacle contacts / run |\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|\n";
+        for r in world_table(plan, name, records) {
+            s += &format!(
+                "| {} | {} | {:.0}% | {} | {:.3} | {:.1} | {} | {:.2} | {} | {:.2} |\n",
+                r.label,
+                r.runs,
+                r.success_rate,
+                r.steps_to_goal.map_or("-".into(), |x| format!("{x:.1}")),
+                r.mean_abs_cohesion_error,
+                r.mean_connectivity,
+                if r.min_nearest_obstacle.is_finite() {
+                    format!("{:.3}", r.min_nearest_obstacle)
+                } else {
+                    "-".into()
+                },
+                r.robot_robot_contacts_per_run,
+                r.runs_with_robot_contact,
+                r.robot_obstacle_contacts_per_run,
+            );
+        }
+        s += &format!("\n![{name}](figures/{name}.png)\n\n");
+    }
+    s
+}

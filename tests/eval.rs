@@ -1,0 +1,407 @@
+//! The evaluation: identical instances across methods, rows equal alone and in `eval` for
+//! any `--jobs`, shards that merge into the unsharded files byte for byte, a summary that
+//! agrees with `runs.csv`, and methods that behave as their names say.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use gamenav::controller::game::GameParams;
+use gamenav::controller::{Method, Observation};
+use gamenav::geom::v2;
+use gamenav::sim::Simulation;
+use rand::SeedableRng;
+
+/// A small, quick world with randomised instances.
+const SMALL: &str = r#"
+World(
+    name: "small",
+    seed: 5,
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 120),
+    team: (
+        start: Grid(count: 5, columns: 3, spacing: 1.5, center: (0.0, 0.0)),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed((9.0, 0.0)),
+    reach_threshold: 1.0,
+    obstacles: [
+        Point(center: (4.0, 0.5), radius: 0.15),
+        Point(center: (5.5, -1.0), radius: 0.15),
+        Square(center: (6.0, 3.0), side: 1.5),
+    ],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 3.5,
+    ),
+    randomize: (
+        start_offset: (1.0, 1.0), start_rotation_deg: 20.0, robot_jitter: 0.2,
+        obstacle_offset: (0.5, 0.5), obstacle_rotation_deg: 10.0, goal_offset: (1.0, 1.0),
+    ),
+)
+"#;
+
+fn small_world(dir: &Path) -> PathBuf {
+    let p = dir.join("small.ron");
+    std::fs::write(&p, SMALL).unwrap();
+    p
+}
+
+fn gamenav(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_gamenav"))
+        .args(args)
+        .output()
+        .expect("gamenav runs");
+    assert!(
+        out.status.success(),
+        "gamenav {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn eval(world: &Path, out: &Path, extra: &[&str]) {
+    let mut args = vec![
+        "eval",
+        "--worlds",
+        world.to_str().unwrap(),
+        "--methods",
+        "game",
+        "greedy",
+        "random",
+        "--noise",
+        "0",
+        "0.1",
+        "--runs",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    gamenav(&args);
+}
+
+#[test]
+fn instance_is_identical_across_methods_and_differs_between_instances() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = gamenav::world::load(&small_world(dir.path())).unwrap();
+    let a = world.instance(4).unwrap();
+    let b = world.instance(4).unwrap();
+    assert_eq!(a.team.start, b.team.start);
+    assert_eq!(a.obstacles, b.obstacles);
+    assert_eq!(format!("{:?}", a.goal), format!("{:?}", b.goal));
+    // What each method's simulation starts from.
+    let starts: Vec<_> = Method::ALL
+        .iter()
+        .map(|&m| {
+            let sim = Simulation::with(world.instance(4).unwrap(), m, 0.1);
+            (sim.frame().positions.to_vec(), sim.frame().goal)
+        })
+        .collect();
+    assert!(starts.windows(2).all(|w| w[0] == w[1]));
+    let c = world.instance(5).unwrap();
+    assert_ne!(a.team.start, c.team.start);
+    assert_ne!(a.obstacles, c.obstacles);
+    assert_ne!(format!("{:?}", a.goal), format!("{:?}", c.goal));
+    // And the instance is not the file as written.
+    assert_ne!(a.team.start, world.team.start);
+}
+
+#[test]
+fn rows_are_the_same_alone_and_in_eval_for_any_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = small_world(dir.path());
+    let one = dir.path().join("one");
+    let two = dir.path().join("two");
+    eval(&w, &one, &["--jobs", "1"]);
+    eval(&w, &two, &["--jobs", "2"]);
+    let rows1 = std::fs::read_to_string(one.join("runs.csv")).unwrap();
+    let rows2 = std::fs::read_to_string(two.join("runs.csv")).unwrap();
+    assert_eq!(rows1, rows2, "runs.csv depends on --jobs");
+    for f in ["curves.csv", "curve_sums.csv", "summary.md"] {
+        assert_eq!(
+            std::fs::read(one.join(f)).unwrap(),
+            std::fs::read(two.join(f)).unwrap(),
+            "{f} depends on --jobs"
+        );
+    }
+    assert_eq!(rows1.lines().count(), 1 + 3 * 2 * 3);
+    for (method, noise, instance) in [("game", "0.1", 2), ("random", "0", 1), ("greedy", "0.1", 0)]
+    {
+        let csv = dir.path().join(format!("{method}-{noise}-{instance}.csv"));
+        gamenav(&[
+            "run",
+            w.to_str().unwrap(),
+            "--instance",
+            &instance.to_string(),
+            "--method",
+            method,
+            "--noise",
+            noise,
+            "--no-record",
+            "--csv",
+            csv.to_str().unwrap(),
+        ]);
+        let alone = std::fs::read_to_string(&csv).unwrap();
+        let alone_row = alone.lines().nth(1).unwrap();
+        let prefix = format!("small,{instance},{method},{noise},");
+        let in_eval = rows1
+            .lines()
+            .find(|l| l.starts_with(&prefix))
+            .unwrap_or_else(|| panic!("no row {prefix} in {rows1}"));
+        assert_eq!(alone_row, in_eval);
+        assert_eq!(alone.lines().next().unwrap(), rows1.lines().next().unwrap());
+    }
+}
+
+fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut v = vec![];
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            v.extend(files(&p));
+        } else {
+            v.push(p);
+        }
+    }
+    v.sort();
+    v
+}
+
+#[test]
+fn merged_shards_equal_the_unsharded_evaluation_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = small_world(dir.path());
+    let whole = dir.path().join("whole");
+    eval(&w, &whole, &[]);
+    let s1 = dir.path().join("s1");
+    let s2 = dir.path().join("s2");
+    eval(&w, &s1, &["--shard", "1/2"]);
+    eval(&w, &s2, &["--shard", "2/2", "--jobs", "1"]);
+    // A shard holds only its share.
+    let n1 = std::fs::read_to_string(s1.join("runs.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    let n2 = std::fs::read_to_string(s2.join("runs.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert_eq!((n1, n2), (9, 9));
+    let merged = dir.path().join("merged");
+    gamenav(&[
+        "merge",
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    let a = files(&whole);
+    let b = files(&merged);
+    let rel = |v: &[PathBuf], root: &Path| -> Vec<PathBuf> {
+        v.iter()
+            .map(|p| p.strip_prefix(root).unwrap().to_owned())
+            .collect()
+    };
+    assert_eq!(rel(&a, &whole), rel(&b, &merged));
+    assert!(a.iter().any(|p| p.ends_with("figures/small.png")));
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(
+            std::fs::read(x).unwrap(),
+            std::fs::read(y).unwrap(),
+            "{} differs",
+            x.display()
+        );
+    }
+}
+
+/// Reads runs.csv into maps of column name to value.
+fn read_runs(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn summary_agrees_with_a_recomputation_from_runs_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = small_world(dir.path());
+    let out = dir.path().join("e");
+    eval(&w, &out, &[]);
+    let rows = read_runs(&out.join("runs.csv"));
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    for (method, noise, label) in [
+        ("game", "0", "game"),
+        ("game", "0.1", "game +10% noise"),
+        ("greedy", "0", "greedy"),
+        ("random", "0.1", "random +10% noise"),
+    ] {
+        let rs: Vec<_> = rows
+            .iter()
+            .filter(|r| r["method"] == method && r["noise"] == noise)
+            .collect();
+        assert_eq!(rs.len(), 3);
+        let n = rs.len() as f64;
+        let ok: Vec<_> = rs.iter().filter(|r| r["reached"] == "true").collect();
+        let success = 100.0 * ok.len() as f64 / n;
+        let steps = if ok.is_empty() {
+            "-".to_owned()
+        } else {
+            let s: f64 = ok
+                .iter()
+                .map(|r| r["step_reached"].parse::<f64>().unwrap())
+                .sum();
+            format!("{:.1}", s / ok.len() as f64)
+        };
+        let num = |k: &str| {
+            rs.iter()
+                .map(|r| r[k].parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        };
+        let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+        let cohesion = mean(num("mean_abs_cohesion_error"));
+        let conn = mean(num("mean_connectivity"));
+        let nearest = num("min_nearest_obstacle")
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+        let rr = mean(num("contacts_robot_robot"));
+        let with = rs
+            .iter()
+            .filter(|r| r["contacts_robot_robot"] != "0")
+            .count();
+        let ro = mean(num("contacts_robot_obstacle"));
+        let expected = format!(
+            "| {label} | 3 | {success:.0}% | {steps} | {cohesion:.3} | {conn:.1} | {nearest:.3} | {rr:.2} | {with} | {ro:.2} |"
+        );
+        assert!(
+            summary.lines().any(|l| l == expected),
+            "summary.md lacks {expected:?}:\n{summary}"
+        );
+    }
+}
+
+#[test]
+fn greedy_first_move_points_at_the_goal() {
+    let params = GameParams::default();
+    let c = Method::Greedy.controller(&params, 0.1, 1.0);
+    let obs = Observation {
+        position: v2(1.0, 2.0),
+        neighbours: vec![v2(-1.0, 2.0), v2(1.0, 0.0)],
+        obstacles: vec![v2(0.0, 5.0)],
+        goal: v2(8.0, -3.0),
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let d = c.decide(&obs, &mut rng);
+    let want = (obs.goal - obs.position).normalize();
+    assert!(
+        (d.velocity.normalize() - want).norm() < 1e-9,
+        "{:?}",
+        d.velocity
+    );
+    assert!((d.velocity.norm() - 1.0).abs() < 1e-9);
+}
+
+#[test]
+fn random_moves_are_not_all_alike() {
+    let params = GameParams::default();
+    let c = Method::Random.controller(&params, 0.1, 1.0);
+    let obs = Observation {
+        position: v2(0.0, 0.0),
+        goal: v2(10.0, 0.0),
+        ..Default::default()
+    };
+    let dirs: Vec<f64> = (0..20)
+        .map(|s| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
+            let v = c.decide(&obs, &mut rng).velocity;
+            v.y.atan2(v.x)
+        })
+        .collect();
+    let spread = dirs.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - dirs.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(spread > 3.0, "random directions barely vary: {dirs:?}");
+    // Not biased to the goal: some move away from it.
+    assert!(dirs.iter().any(|a| a.cos() < 0.0));
+}
+
+#[test]
+fn no_cohesion_ignores_the_neighbours_spacing() {
+    let params = GameParams::default();
+    let obs = |d: f64| Observation {
+        position: v2(0.0, 0.0),
+        neighbours: vec![v2(0.0, d), v2(-d, -d)],
+        obstacles: vec![],
+        goal: v2(0.5, 0.2),
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let no = Method::GameNoCohesion.controller(&params, 0.1, 1.0);
+    let full = Method::Game.controller(&params, 0.1, 1.0);
+    // Neighbours at 1 m or 3 m, clear of the constraints either way.
+    let (a, b) = (
+        no.decide(&obs(1.0), &mut rng),
+        no.decide(&obs(3.0), &mut rng),
+    );
+    assert!(
+        (a.strategy - b.strategy).norm() < 1e-12,
+        "{:?} vs {:?}",
+        a.strategy,
+        b.strategy
+    );
+    let (c, d) = (
+        full.decide(&obs(1.0), &mut rng),
+        full.decide(&obs(3.0), &mut rng),
+    );
+    assert!(
+        (c.strategy - d.strategy).norm() > 1e-3,
+        "the full game should care"
+    );
+}
+
+#[test]
+fn sensor_noise_is_reproducible_and_scales_with_distance() {
+    use gamenav::sim::add_sensor_noise;
+    let base = Observation {
+        position: v2(0.0, 0.0),
+        neighbours: vec![v2(0.5, 0.0), v2(3.0, 0.0)],
+        obstacles: vec![v2(0.0, 2.0)],
+        goal: v2(5.0, 0.0),
+    };
+    let noisy = |seed| {
+        let mut o = base.clone();
+        add_sensor_noise(
+            &mut o,
+            0.1,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        );
+        o
+    };
+    assert_eq!(noisy(3).neighbours, noisy(3).neighbours);
+    assert_ne!(noisy(3).neighbours, noisy(4).neighbours);
+    // Over many draws the error's spread is 10% of the distance.
+    let mut err = [0.0; 2];
+    let n = 4000;
+    for s in 0..n {
+        let o = noisy(s);
+        for (e, (q, b)) in err
+            .iter_mut()
+            .zip(o.neighbours.iter().zip(&base.neighbours))
+        {
+            *e += (q - b).norm_squared() / 2.0;
+        }
+    }
+    for (k, d) in [(0, 0.5), (1, 3.0)] {
+        let sd = (err[k] / n as f64).sqrt();
+        assert!((sd / (0.1 * d) - 1.0).abs() < 0.1, "neighbour {k}: sd {sd}");
+    }
+}
