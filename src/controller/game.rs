@@ -77,7 +77,7 @@ impl Default for GameParams {
             ideal_distance: 1.5,
             tau: 0.6,
             sensing_distance: 4.0,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             max_iterations: 20,
             action: ActionRule::Clamped,
             candidate_directions: 16,
@@ -122,6 +122,42 @@ struct Game<'a> {
     neighbours: Vec<Vec<usize>>,
     /// For each player, the obstacle points within sensing distance of it.
     obstacles_of: Vec<Vec<usize>>,
+    /// Unit directions of the fallback ring, relative to the descent direction.
+    ring: Vec<Vec2>,
+}
+
+/// The running choice among candidate strategies: meet the hard constraints; then the soft
+/// ones, or break them least; then least cost. Without any candidate meeting the hard
+/// constraints, the one that breaks them least.
+struct Pick {
+    /// (strategy, soft violation, cost) of the best candidate meeting the hard constraints.
+    best: Option<(Vec2, f64, f64)>,
+    /// (strategy, hard violation, cost) of the candidate breaking them least.
+    least_bad: (Vec2, f64, f64),
+}
+
+impl Pick {
+    fn new(stay: Vec2) -> Self {
+        Self {
+            best: None,
+            least_bad: (stay, f64::INFINITY, f64::INFINITY),
+        }
+    }
+
+    fn offer(&mut self, y: Vec2, vh: f64, vs: f64, c: f64) {
+        const SLACK: f64 = 1e-9;
+        if vh <= SLACK {
+            let vs = if vs <= SLACK { 0.0 } else { vs };
+            if self
+                .best
+                .is_none_or(|(_, bv, bc)| vs < bv || (vs == bv && c < bc))
+            {
+                self.best = Some((y, vs, c));
+            }
+        } else if vh < self.least_bad.1 || (vh == self.least_bad.1 && c < self.least_bad.2) {
+            self.least_bad = (y, vh, c);
+        }
+    }
 }
 
 /// One player's best response.
@@ -159,6 +195,13 @@ impl<'a> Game<'a> {
                 );
             }
         }
+        let k = params.candidate_directions.max(1);
+        let ring = (0..k)
+            .map(|j| {
+                let a = std::f64::consts::TAU * j as f64 / k as f64;
+                Vec2::new(a.cos(), a.sin())
+            })
+            .collect();
         Self {
             params,
             goal: obs.goal,
@@ -166,6 +209,7 @@ impl<'a> Game<'a> {
             obstacles: &obs.obstacles,
             neighbours,
             obstacles_of,
+            ring,
         }
     }
 
@@ -314,23 +358,18 @@ impl<'a> Game<'a> {
         // Lexicographic choice: meet the hard constraints; then the soft ones, or break
         // them least; then least cost. Without any strategy meeting the hard constraints,
         // break them least.
-        let mut best: Option<(Vec2, f64, f64)> = None;
-        let mut least_bad: (Vec2, f64, f64) = (pa, f64::INFINITY, f64::INFINITY);
-        let mut consider = |y: Vec2| {
+        let mut pick = Pick::new(pa);
+        let consider = |pick: &mut Pick, y: Vec2| {
             if !crate::geom::finite(y) || (y - pa).norm() > pr.alpha * (1.0 + 1e-9) {
                 return;
             }
-            let (vh, vs) = violation(y);
-            let vs = vs.max(0.0);
             let c = cost(y);
-            if vh <= SLACK {
-                let vs = if vs <= SLACK { 0.0 } else { vs };
-                if best.is_none_or(|(_, bv, bc)| vs < bv || (vs == bv && c < bc)) {
-                    best = Some((y, vs, c));
-                }
-            } else if vh < least_bad.1 || (vh == least_bad.1 && c < least_bad.2) {
-                least_bad = (y, vh, c);
+            // A candidate that cannot beat a fully feasible best needs no constraint check.
+            if pick.best.is_some_and(|(_, bv, bc)| bv == 0.0 && c >= bc) {
+                return;
             }
+            let (vh, vs) = violation(y);
+            pick.offer(y, vh, vs, c);
         };
         // Exact boundary candidates.
         let optimum = if h > 0.0 && !on_circle {
@@ -347,32 +386,34 @@ impl<'a> Game<'a> {
                 } else {
                     (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x())
                 };
-                consider(q + dir * tau);
+                consider(&mut pick, q + dir * tau);
                 for q2 in &qs[k + 1..] {
                     for y in circle_intersections(*q, tau, *q2, tau) {
-                        consider(y);
+                        consider(&mut pick, y);
                     }
                 }
             }
             for y in circle_intersections(pa, pr.alpha, *q, tau) {
-                consider(y);
+                consider(&mut pick, y);
             }
         }
-        // A ring of directions at full and half step, and staying put.
-        consider(pa);
-        let k = pr.candidate_directions.max(1);
-        let base = if gn > 1e-12 {
-            (-grad.y).atan2(-grad.x)
-        } else {
-            0.0
-        };
-        let lengths: &[f64] = if on_circle { &[1.0] } else { &[1.0, 0.5] };
-        for &f in lengths {
-            for j in 0..k {
-                let ang = base + std::f64::consts::TAU * j as f64 / k as f64;
-                consider(pa + Vec2::new(ang.cos(), ang.sin()) * (pr.alpha * f));
+        consider(&mut pick, pa);
+        // For a convex cost the candidates above hold the exact optimum of the strategy set
+        // with every constraint met; otherwise also try a ring of directions at full and
+        // half step.
+        let exact = h > 0.0 && !on_circle && pick.best.is_some_and(|(_, bv, _)| bv == 0.0);
+        if !exact {
+            let u = if gn > 1e-12 { -grad / gn } else { Vec2::x() };
+            let lengths: &[f64] = if on_circle { &[1.0] } else { &[1.0, 0.5] };
+            for &f in lengths {
+                for r in self.ring.iter() {
+                    let dir = Vec2::new(u.x * r.x - u.y * r.y, u.x * r.y + u.y * r.x);
+                    consider(&mut pick, pa + dir * (pr.alpha * f));
+                }
             }
         }
+        let best = pick.best;
+        let least_bad = pick.least_bad;
         match best {
             Some((y, _, _)) => Response {
                 strategy: y,
@@ -441,8 +482,10 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
         stable: (0..n).all(|a| game.curvature(a) >= 0.0),
         ..Default::default()
     };
-    let lambda = params.relaxation;
     for it in 1..=params.max_iterations {
+        // The first iteration is a plain best response to the null strategies; later ones
+        // are relaxed, which damps the two-cycles of symmetric games.
+        let lambda = if it == 1 { 1.0 } else { params.relaxation };
         // Every player's best response to the previous iterate, robot i's own included
         // (simultaneous, so every robot that plays the same game predicts the same
         // equilibrium), relaxed towards it by lambda.

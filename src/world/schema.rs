@@ -170,7 +170,7 @@ pub struct ControllerSpec {
     pub tau: f64,
     /// Sensing distance (neighbours and obstacles), m.
     pub sensing_distance: f64,
-    /// Algorithm 1 stops when no strategy moved more than this, m. Default 1e-4.
+    /// Algorithm 1 stops when no strategy moved more than this, m. Default 1e-3.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
     /// Algorithm 1's iteration bound. Default 20.
@@ -212,7 +212,7 @@ fn game() -> String {
     "game".to_owned()
 }
 fn default_tolerance() -> f64 {
-    1e-4
+    1e-3
 }
 fn default_iterations() -> u64 {
     20
