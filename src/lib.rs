@@ -81,6 +81,15 @@ pub fn run_method(
                 "instance {k}"
             ))
     );
+    // A clean stop (Ctrl-C, --strict) keeps the recording and the summary so far.
+    let result = match result {
+        Err(e) if e.downcast_ref::<sim::StopRun>().is_some() => {
+            let stop = e.downcast::<sim::StopRun>().expect("checked");
+            summary.stopped = Some((stop.reason, stop.exit_code));
+            Ok(())
+        }
+        other => other,
+    };
     match (result, recorder) {
         (Ok(()), Some(r)) => {
             r.finish()?;

@@ -74,6 +74,13 @@ enum Command {
         /// of the sensed distance (0.1 = 10%).
         #[arg(long, value_name = "X", default_value = "0", value_parser = parse_noise)]
         noise: f64,
+        /// Stop with exit code 3 at the first contact between a robot and another robot or
+        /// an obstacle, saying where (the recording keeps the frames up to it).
+        #[arg(long)]
+        strict: bool,
+        /// Overwrite FILE even if it is not a Rerun recording.
+        #[arg(long)]
+        force: bool,
         /// Also write the run's row of runs.csv (with its header) to FILE.
         #[arg(long, value_name = "FILE", requires = "instance")]
         csv: Option<PathBuf>,
@@ -135,6 +142,9 @@ fn main() -> ExitCode {
     };
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<Exit>().is_some() => {
+            ExitCode::from(e.downcast_ref::<Exit>().map_or(1, |x| x.0))
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             if e.downcast_ref::<WorldError>().is_some() || e.downcast_ref::<BadArgument>().is_some()
@@ -246,6 +256,8 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             method,
             noise,
             csv,
+            strict,
+            force,
         } => {
             let mut w = world::load_with_seed(&world, seed)?;
             if let Some(k) = instance {
@@ -261,16 +273,34 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                         anyhow::anyhow!("cannot create directory {}: {e}", dir.display())
                     })?;
                 }
+                if !force
+                    && path.exists()
+                    && !std::fs::read(&path).is_ok_and(|b| b.starts_with(b"RRF"))
+                {
+                    return Err(BadArgument(format!(
+                        "{} exists and is not a Rerun recording; refusing to overwrite it (pass --force to overwrite)",
+                        path.display()
+                    ))
+                    .into());
+                }
                 Some(path)
             };
+            let _ = ctrlc::set_handler(|| {
+                gamenav::sim::INTERRUPT.store(true, std::sync::atomic::Ordering::Relaxed);
+            });
             let mut row = eval::RunObserverHandle::new(&w, method, noise);
+            let mut strict_check = StrictContacts;
+            let mut observers: Vec<&mut dyn gamenav::sim::Observer> = vec![&mut row];
+            if strict {
+                observers.push(&mut strict_check);
+            }
             let summary = gamenav::run_method(
                 w,
                 method,
                 noise,
                 steps,
                 recording.as_deref(),
-                &mut [&mut row],
+                &mut observers,
             )?;
             println!("{summary}");
             if let Some(path) = csv {
@@ -287,7 +317,50 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     path.display()
                 );
             }
+            if let Some((reason, code)) = &summary.stopped {
+                eprintln!("gamenav: {reason}");
+                return Err(Exit(*code).into());
+            }
             Ok(())
         }
+    }
+}
+
+/// Ends the process with this exit code after everything was written.
+#[derive(Debug, thiserror::Error)]
+#[error("exit {0}")]
+struct Exit(u8);
+
+/// `--strict`: stops the run at the first contact.
+struct StrictContacts;
+
+impl gamenav::sim::Observer for StrictContacts {
+    fn on_frame(&mut self, world: &world::World, f: &gamenav::sim::Frame) -> anyhow::Result<()> {
+        use gamenav::physics::ContactPairId;
+        let Some(e) = f.contacts.events.first() else {
+            return Ok(());
+        };
+        let at = match e.pair {
+            ContactPairId::Robots(i, j) => {
+                (f.positions[i as usize] + f.positions[j as usize]) / 2.0
+            }
+            ContactPairId::RobotObstacle(i, k) => {
+                world.obstacles[k as usize].nearest_boundary_point(f.positions[i as usize])
+            }
+        };
+        Err(gamenav::sim::StopRun {
+            reason: format!(
+                "--strict: step {} ({:.1} s): {} came into contact at ({:.3}, {:.3}), penetration {:.4} m, normal speed {:.3} m/s",
+                f.step,
+                f.time,
+                gamenav::physics::describe_pair(e.pair),
+                at.x,
+                at.y,
+                e.penetration,
+                e.normal_speed
+            ),
+            exit_code: 3,
+        }
+        .into())
     }
 }

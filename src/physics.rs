@@ -25,6 +25,24 @@ pub enum ContactPairId {
     RobotObstacle(u32, u32),
 }
 
+/// "robots 3 and 7" or "robot 2 and obstacle 5".
+pub fn describe_pair(p: ContactPairId) -> String {
+    match p {
+        ContactPairId::Robots(i, j) => format!("robots {i} and {j}"),
+        ContactPairId::RobotObstacle(i, k) => format!("robot {i} and obstacle {k}"),
+    }
+}
+
+/// A contact that began: which pair, how deep they overlapped and how fast they met.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactEvent {
+    pub pair: ContactPairId,
+    /// Penetration depth at the physics step the contact began, m.
+    pub penetration: f64,
+    /// Relative speed along the contact normal at that step, m/s.
+    pub normal_speed: f64,
+}
+
 /// Contacts seen over one control step's physics steps.
 #[derive(Clone, Debug, Default)]
 pub struct ContactReport {
@@ -40,6 +58,8 @@ pub struct ContactReport {
     pub deepest_penetration: f64,
     /// The pairs in contact (sorted).
     pub pairs: Vec<ContactPairId>,
+    /// The contacts that began, in the order they began.
+    pub events: Vec<ContactEvent>,
 }
 
 /// A non-finite body that rapier quarantined.
@@ -59,6 +79,8 @@ pub struct Physics {
     /// Pairs in contact after the last physics step.
     touching: HashSet<ContactPairId>,
     targets: Vec<Vec2>,
+    /// Robot velocities before the current physics step.
+    before: Vec<Vector>,
 }
 
 fn to_rapier(v: Vec2) -> Vector {
@@ -120,6 +142,7 @@ impl Physics {
             substeps: world.substeps,
             touching: HashSet::new(),
             targets: vec![Vec2::zeros(); t.start.len()],
+            before: Vec::with_capacity(t.start.len()),
         }
     }
 
@@ -178,6 +201,11 @@ impl Physics {
                 body.reset_forces(false);
                 body.add_force(dv * (self.mass / dt), true);
             }
+            // Velocities before the step: contacts that begin in it met at these speeds
+            // (after it the solver has already stopped them).
+            self.before.clear();
+            self.before
+                .extend(self.robots.iter().map(|h| self.world.bodies[*h].linvel()));
             self.world.step();
             if let Some(h) = self.world.quarantine().bodies().first() {
                 let robot = self
@@ -187,17 +215,26 @@ impl Physics {
                     .unwrap_or(usize::MAX);
                 return Err(QuarantineError { robot });
             }
-            let now = self.contacts_now(&mut report.deepest_penetration);
-            for pair in &now {
-                if !self.touching.contains(pair) {
-                    report.started += 1;
-                    if matches!(pair, ContactPairId::Robots(..)) {
-                        report.started_robot_robot += 1;
-                    }
+            let now = self.contacts_now(&self.before, &mut report.deepest_penetration);
+            let mut started: Vec<ContactEvent> = now
+                .iter()
+                .filter(|(pair, _)| !self.touching.contains(*pair))
+                .map(|(pair, (penetration, normal_speed))| ContactEvent {
+                    pair: *pair,
+                    penetration: *penetration,
+                    normal_speed: *normal_speed,
+                })
+                .collect();
+            started.sort_by_key(|e| e.pair);
+            for e in &started {
+                report.started += 1;
+                if matches!(e.pair, ContactPairId::Robots(..)) {
+                    report.started_robot_robot += 1;
                 }
-                seen.insert(*pair);
             }
-            self.touching = now;
+            report.events.extend(started);
+            seen.extend(now.keys().copied());
+            self.touching = now.into_keys().collect();
         }
         let mut pairs: Vec<_> = seen.into_iter().collect();
         pairs.sort();
@@ -210,18 +247,24 @@ impl Physics {
         Ok(report)
     }
 
-    /// Pairs whose shapes touch or overlap now (a contact point at distance <= 0).
-    fn contacts_now(&self, deepest: &mut f64) -> HashSet<ContactPairId> {
-        let mut now = HashSet::new();
+    /// Pairs whose shapes touch or overlap now (a contact point at distance <= 0), with their
+    /// penetration depth and relative normal speed.
+    fn contacts_now(
+        &self,
+        velocities: &[Vector],
+        deepest: &mut f64,
+    ) -> std::collections::HashMap<ContactPairId, (f64, f64)> {
+        let mut now = std::collections::HashMap::new();
         for pair in self.world.narrow_phase.contact_pairs() {
-            let Some((_, contact)) = pair.find_deepest_contact() else {
+            let Some((manifold, contact)) = pair.find_deepest_contact() else {
                 continue;
             };
             if contact.dist > 0.0 {
                 continue;
             }
-            let a = self.world.colliders[pair.collider1].user_data;
-            let b = self.world.colliders[pair.collider2].user_data;
+            let c1 = &self.world.colliders[pair.collider1];
+            let c2 = &self.world.colliders[pair.collider2];
+            let (a, b) = (c1.user_data, c2.user_data);
             let index = |u: u128| (u & 0xffff_ffff) as u32;
             let id = match (a & !0xffff_ffff_ffff_ffff, b & !0xffff_ffff_ffff_ffff) {
                 (KIND_ROBOT, KIND_ROBOT) => {
@@ -232,8 +275,17 @@ impl Physics {
                 (KIND_OBSTACLE, KIND_ROBOT) => ContactPairId::RobotObstacle(index(b), index(a)),
                 _ => continue,
             };
-            *deepest = deepest.max(-contact.dist as f64);
-            now.insert(id);
+            let vel = |u: u128| {
+                if u & !0xffff_ffff_ffff_ffff == KIND_ROBOT {
+                    velocities[index(u) as usize]
+                } else {
+                    Vector::ZERO
+                }
+            };
+            let normal_speed = (vel(a) - vel(b)).dot(manifold.data.normal).abs() as f64;
+            let penetration = (-contact.dist as f64).max(0.0);
+            *deepest = deepest.max(penetration);
+            now.insert(id, (penetration, normal_speed));
         }
         now
     }

@@ -316,6 +316,40 @@ impl Observer for Recorder {
             .with_radii([0.02_f32])
             .with_colors([rerun::Color::from_rgb(220, 30, 30)]),
         )?;
+        // Contacts that began in this step, marked where they happened.
+        let marks: Vec<[f32; 2]> = f
+            .contacts
+            .events
+            .iter()
+            .map(|e| match e.pair {
+                crate::physics::ContactPairId::Robots(i, j) => {
+                    p((f.positions[i as usize] + f.positions[j as usize]) / 2.0)
+                }
+                crate::physics::ContactPairId::RobotObstacle(i, k) => {
+                    p(world.obstacles[k as usize].nearest_boundary_point(f.positions[i as usize]))
+                }
+            })
+            .collect();
+        let labels: Vec<String> = f
+            .contacts
+            .events
+            .iter()
+            .map(|e| {
+                format!(
+                    "{} ({:.0} mm, {:.2} m/s)",
+                    crate::physics::describe_pair(e.pair),
+                    e.penetration * 1000.0,
+                    e.normal_speed
+                )
+            })
+            .collect();
+        rec.log(
+            "world/contacts",
+            &rerun::Points2D::new(marks)
+                .with_radii([0.12_f32])
+                .with_colors([rerun::Color::from_rgb(255, 140, 0)])
+                .with_labels(labels),
+        )?;
         let m = &f.metrics;
         self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion)?;
         self.scalar("metrics/cohesion/ideal_R", world.game.ideal_distance)?;

@@ -41,6 +41,20 @@ pub trait Observer {
     fn on_frame(&mut self, world: &World, frame: &Frame) -> anyhow::Result<()>;
 }
 
+/// Set by a signal handler (Ctrl-C, SIGTERM): runs stop cleanly at the next control step.
+pub static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// An observer's or a signal's request to end the run early, cleanly: the recording and the
+/// summary keep every frame up to here. Not a failure of the simulation.
+#[derive(Debug, thiserror::Error)]
+#[error("{reason}")]
+pub struct StopRun {
+    /// Why, for the user.
+    pub reason: String,
+    /// Process exit code the command line should end with.
+    pub exit_code: u8,
+}
+
 /// What can end a run early with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -224,6 +238,13 @@ impl Simulation {
             o.on_frame(&self.world, &self.frame())?;
         }
         while self.step < max_steps {
+            if INTERRUPT.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(StopRun {
+                    reason: format!("interrupted by a signal after step {}", self.step),
+                    exit_code: 130,
+                }
+                .into());
+            }
             self.step()?;
             let frame = self.frame();
             for o in observers.iter_mut() {

@@ -57,6 +57,10 @@ pub struct Summary {
     pub escapes: u64,
     /// Largest robot speed seen, m/s.
     pub max_speed_seen: f64,
+    /// Set when the run ended early and cleanly: the reason and the exit code to use.
+    pub stopped: Option<(String, u8)>,
+    /// The first contact that began: step, pair, penetration (m), normal speed (m/s).
+    pub first_contact: Option<(u64, crate::physics::ContactPairId, f64, f64)>,
 }
 
 impl Summary {
@@ -102,6 +106,11 @@ impl Observer for Summary {
         self.robot_obstacle_contact_steps += c.robot_obstacle as u64;
         self.contacts_started += c.started as u64;
         self.deepest_penetration = self.deepest_penetration.max(c.deepest_penetration);
+        if self.first_contact.is_none()
+            && let Some(e) = c.events.first()
+        {
+            self.first_contact = Some((f.step, e.pair, e.penetration, e.normal_speed));
+        }
         for d in f.decisions {
             let g = &d.diagnostics;
             self.games += 1;
@@ -147,6 +156,9 @@ impl fmt::Display for Summary {
                 0.0
             }
         )?;
+        if let Some((reason, _)) = &self.stopped {
+            writeln!(f, "stopped          {reason}")?;
+        }
         match self.reached_step {
             Some(s) => writeln!(f, "goal             reached at step {s}")?,
             None => writeln!(f, "goal             not reached")?,
@@ -194,6 +206,13 @@ impl fmt::Display for Summary {
             self.contacts_started,
             self.deepest_penetration
         )?;
+        if let Some((step, pair, depth, speed)) = &self.first_contact {
+            writeln!(
+                f,
+                "first contact    step {step}: {}, penetration {depth:.4} m, normal speed {speed:.3} m/s",
+                crate::physics::describe_pair(*pair)
+            )?;
+        }
         writeln!(
             f,
             "games            {} played, iterations mean {:.2} max {}, converged {:.1}%, max Nash residual {:.3}",
