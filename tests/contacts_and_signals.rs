@@ -123,7 +123,7 @@ fn interrupt(signal: &str) {
     while !partial.exists() && start.elapsed() < Duration::from_secs(30) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(500));
     let status = Command::new("kill")
         .args([signal, &child.id().to_string()])
         .status()
