@@ -171,6 +171,9 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let w = world::load(&world)?;
             println!("{}: ok", world.display());
             println!("{}", w.describe());
+            for warning in w.warnings() {
+                eprintln!("warning: {}: {warning}", world.display());
+            }
             Ok(())
         }
         Command::Eval {

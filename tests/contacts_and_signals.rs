@@ -13,7 +13,10 @@ use std::time::{Duration, Instant};
 const HEAD_ON: &str = r#"
 World(
     name: "head_on",
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 100, stop_at_goal: false),
+    simulation: (
+        physics_dt: 0.02, control_period: 0.1, max_steps: 100, stop_at_goal: false,
+        allow_collisions: true,
+    ),
     team: (
         start: Positions([(-2.0, 0.0), (2.0, 0.0)]),
         radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,

@@ -14,6 +14,8 @@ use schema::*;
 
 /// Largest team a world may hold.
 pub const MAX_ROBOTS: usize = 100_000;
+/// Largest coordinate magnitude, m: physics runs in f32, whose resolution at 10 km is 1 mm.
+pub const MAX_COORD: f64 = 1e4;
 /// Largest step limit a world may ask for.
 pub const MAX_STEPS: u64 = 10_000_000;
 
@@ -226,14 +228,26 @@ fn non_negative(field: &str, x: f64) -> Check<f64> {
 }
 
 fn point(field: &str, p: P2) -> Check<Vec2> {
-    if p.0.is_finite() && p.1.is_finite() {
-        Ok(v2(p.0, p.1))
-    } else {
-        bad(
+    if !(p.0.is_finite() && p.1.is_finite()) {
+        return bad(
             field,
             format!("must be a finite point, got ({}, {})", p.0, p.1),
-        )
+        );
     }
+    within(field, v2(p.0, p.1))
+}
+
+fn within(field: &str, p: Vec2) -> Check<Vec2> {
+    if p.x.abs() > MAX_COORD || p.y.abs() > MAX_COORD {
+        return bad(
+            field,
+            format!(
+                "({}, {}) lies beyond +-{MAX_COORD} m, where f32 physics loses millimetre resolution",
+                p.x, p.y
+            ),
+        );
+    }
+    Ok(p)
 }
 
 fn count(field: &str, n: u64) -> Check<usize> {
@@ -446,6 +460,16 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
             }
         },
     };
+    if game.tau < 2.0 * radius && !s.allow_collisions {
+        return bad(
+            "controller.tau",
+            format!(
+                "{} m is below the robots' diameter {} m, so the strategy constraints let robots overlap; to study collisions on purpose set simulation.allow_collisions: true",
+                game.tau,
+                2.0 * radius
+            ),
+        );
+    }
     if game.sensing_distance <= game.ideal_distance {
         return bad(
             "controller.sensing_distance",
@@ -471,6 +495,20 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         goal_offset: non_negative_point("randomize.goal_offset", r.goal_offset)?,
     };
 
+    for (i, p) in start.iter().enumerate() {
+        within(&format!("team.start (robot {i})"), *p)?;
+    }
+    for (k, o) in obstacles.iter().enumerate() {
+        if o.bounding_radius() > MAX_COORD {
+            return bad(
+                format!("obstacles[{k}]"),
+                format!("larger than {MAX_COORD} m"),
+            );
+        }
+    }
+    if radius > MAX_COORD {
+        return bad("team.radius", format!("{radius} m: at most {MAX_COORD} m"));
+    }
     check_placement(&start, radius, &obstacles)?;
 
     let name = if f.name.is_empty() {
@@ -509,19 +547,35 @@ fn non_negative_point(field: &str, p: P2) -> Check<Vec2> {
 
 /// Robots must start apart from each other and outside every obstacle.
 fn check_placement(start: &[Vec2], radius: f64, obstacles: &[Shape]) -> Check<()> {
+    // Robots closer than a diameter share or neighbour a grid cell of that size.
+    let cell = 2.0 * radius;
+    let key = |p: &Vec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> =
+        std::collections::HashMap::new();
     for (i, p) in start.iter().enumerate() {
-        for (j, q) in start.iter().enumerate().take(i) {
-            let d = (p - q).norm();
-            if d < 2.0 * radius {
-                return bad(
-                    "team.start",
-                    format!(
-                        "robots {j} and {i} overlap at the start: centres {d:.3} m apart, diameter {:.3} m",
-                        2.0 * radius
-                    ),
-                );
+        let (cx, cy) = key(p);
+        let mut first: Option<(usize, f64)> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                let k = (cx.saturating_add(dx), cy.saturating_add(dy));
+                for &j in grid.get(&k).map_or(&[][..], |v| v) {
+                    let d = (p - start[j]).norm();
+                    if d < 2.0 * radius && first.is_none_or(|(fj, _)| j < fj) {
+                        first = Some((j, d));
+                    }
+                }
             }
         }
+        if let Some((j, d)) = first {
+            return bad(
+                "team.start",
+                format!(
+                    "robots {j} and {i} overlap at the start: centres {d:.3} m apart, diameter {:.3} m",
+                    2.0 * radius
+                ),
+            );
+        }
+        grid.entry((cx, cy)).or_default().push(i);
         for (k, o) in obstacles.iter().enumerate() {
             let d = o.signed_distance(*p);
             if d < radius {
@@ -534,7 +588,6 @@ fn check_placement(start: &[Vec2], radius: f64, obstacles: &[Shape]) -> Check<()
             }
         }
     }
-
     Ok(())
 }
 
@@ -543,6 +596,40 @@ fn check_placement(start: &[Vec2], radius: f64, obstacles: &[Shape]) -> Check<()
 const INSTANCE_ATTEMPTS: u64 = 1000;
 
 impl World {
+    /// Warnings about parameters that are valid but likely not what the author meant.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        let g = &self.game;
+        if g.beta3 > 0.0 {
+            // beta1 + n beta2 - o beta3 >= 0: a lone robot fails it beyond beta1 / beta3
+            // obstacle points.
+            let lone = (g.beta1 / g.beta3).floor() as usize;
+            if self.obstacles.len() > lone {
+                w.push(format!(
+                    "the paper's stability condition beta1 + n beta2 - o beta3 >= 0 can fail: a robot with n neighbours fails it when it senses more than (beta1 + n beta2) / beta3 obstacle points, a lone robot beyond {lone}, and the world has {} obstacles",
+                    self.obstacles.len()
+                ));
+            }
+        }
+        if g.alpha > self.team.max_speed * self.control_period * (1.0 + 1e-9) {
+            w.push(format!(
+                "alpha = {} m is more than a control period at max speed ({} m): robots cannot reach their strategies in one step",
+                g.alpha,
+                self.team.max_speed * self.control_period
+            ));
+        }
+        if self.goal_inside_obstacle() {
+            w.push("the goal lies inside an obstacle: the team cannot reach it".into());
+        }
+        w
+    }
+
+    /// Whether the (final) goal lies inside an obstacle.
+    pub fn goal_inside_obstacle(&self) -> bool {
+        let g = self.goal.at(f64::INFINITY).0;
+        self.obstacles.iter().any(|o| o.signed_distance(g) < 0.0)
+    }
+
     /// Instance `k` of this world: the start, obstacles and goal moved within the world's
     /// `randomize` ranges by draws that depend only on (world file, k). The same for every
     /// method and noise level. Draws that would make robots overlap each other or an

@@ -77,6 +77,10 @@ pub struct SimulationSpec {
     /// End the run at the first step the goal is reached. Default true.
     #[serde(default = "yes")]
     pub stop_at_goal: bool,
+    /// Accept a tau below the robots' diameter (constraints that let robots overlap), to
+    /// study collisions on purpose. Default false.
+    #[serde(default)]
+    pub allow_collisions: bool,
 }
 
 /// The robots: identical disks.
