@@ -1,0 +1,122 @@
+//! Exact reproducibility and numerical safety: the same run gives the same bits at every
+//! frame; degenerate geometry never puts NaN into physics or the metrics.
+
+mod common;
+
+use std::hash::Hasher;
+use std::path::Path;
+
+use gamenav::controller::Method;
+use gamenav::sim::{Frame, Observer};
+use gamenav::world::World;
+
+/// Hashes every frame's positions, velocities and velocity targets, bit for bit.
+#[derive(Default)]
+struct FrameHash {
+    h: std::collections::hash_map::DefaultHasher,
+    frames: u64,
+}
+
+impl Observer for FrameHash {
+    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+        self.frames += 1;
+        self.h.write_u64(f.step);
+        for (p, v) in f.positions.iter().zip(f.velocities) {
+            for x in [p.x, p.y, v.x, v.y] {
+                self.h.write_u64(x.to_bits());
+            }
+        }
+        for d in f.decisions {
+            self.h.write_u64(d.velocity.x.to_bits());
+            self.h.write_u64(d.velocity.y.to_bits());
+        }
+        Ok(())
+    }
+}
+
+fn run_hash(world: &World, method: Method, noise: f64) -> (u64, u64) {
+    let mut h = FrameHash::default();
+    gamenav::run_method(world.clone(), method, noise, None, None, &mut [&mut h]).unwrap();
+    (h.h.finish(), h.frames)
+}
+
+#[test]
+fn every_frame_is_bit_identical_across_runs_and_threads() {
+    let w = gamenav::world::load(&common::root().join("worlds/area_obstacles.ron"))
+        .unwrap()
+        .instance(7)
+        .unwrap();
+    for (method, noise) in [
+        (Method::Game, 0.0),
+        (Method::Game, 0.1),
+        (Method::Random, 0.0),
+    ] {
+        let here = run_hash(&w, method, noise);
+        // The same run on other threads, two at once.
+        let there: Vec<(u64, u64)> = std::thread::scope(|s| {
+            let a = s.spawn(|| run_hash(&w, method, noise));
+            let b = s.spawn(|| run_hash(&w, method, noise));
+            vec![a.join().unwrap(), b.join().unwrap()]
+        });
+        assert!(
+            there.iter().all(|x| *x == here),
+            "{method} {noise}: {here:?} vs {there:?}"
+        );
+        assert!(here.1 > 10);
+    }
+    // And a different noise level is a different run.
+    assert_ne!(
+        run_hash(&w, Method::Game, 0.0).0,
+        run_hash(&w, Method::Game, 0.1).0
+    );
+}
+
+#[test]
+fn a_goal_inside_an_obstacle_runs_without_nan() {
+    let good = std::fs::read_to_string(common::root().join("worlds/area_obstacles.ron")).unwrap();
+    // The goal in the middle of a square.
+    let text = good
+        .replacen("goal: Fixed((25.0, 0.0)),", "goal: Fixed((8.0, 3.0)),", 1)
+        .replacen("max_steps: 1200,", "max_steps: 200,", 1);
+    let w = gamenav::world::parse(&text, Path::new("inside.ron")).unwrap();
+    assert!(w.goal_inside_obstacle());
+    assert!(
+        w.warnings()
+            .iter()
+            .any(|m| m.contains("inside an obstacle"))
+    );
+    let mut inv = common::Invariants::default();
+    let s = gamenav::run_world(w, None, None, &mut [&mut inv]).unwrap();
+    assert_eq!(s.reached_step, None);
+    assert_eq!(inv.frames, 201);
+    assert!(s.last.distance_to_goal.is_finite());
+}
+
+#[test]
+fn robots_touching_at_the_start_and_an_obstacle_at_a_robot_stay_finite() {
+    // Robots exactly a diameter apart (touching) and an obstacle surface touching a robot's
+    // disk: allowed starts, the hardest geometry the validation lets through.
+    let text = r#"
+World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 150, stop_at_goal: false),
+    team: (
+        start: Positions([(0.0, 0.0), (0.5, 0.0), (0.25, 0.4331)]),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed((0.25, 0.15)),
+    reach_threshold: 0.5,
+    obstacles: [Point(center: (-0.4001, 0.0), radius: 0.15)],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 3.5,
+    ),
+)
+"#;
+    let w = gamenav::world::parse(text, Path::new("tight.ron")).unwrap();
+    let mut inv = common::Invariants::default();
+    let s = gamenav::run_world(w, None, None, &mut [&mut inv]).unwrap();
+    assert_eq!(inv.frames, 151);
+    // They start within tau of each other: the robots back off rather than freeze.
+    assert!(s.escapes > 0);
+    assert!(s.last.cohesion > 0.6, "{s}");
+}
