@@ -716,11 +716,6 @@ impl World {
         self.team.start.len()
     }
 
-    /// Simulated seconds of one control step.
-    pub fn step_seconds(&self) -> f64 {
-        self.control_period
-    }
-
     /// A short human-readable description (used by `gamenav check`).
     pub fn describe(&self) -> String {
         use std::fmt::Write;
