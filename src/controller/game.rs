@@ -119,11 +119,11 @@ struct Game<'a> {
     p: Vec<Vec2>,
     obstacles: &'a [Vec2],
     /// For each player, the other players within sensing distance of it (as i sees them).
-    neighbours: Vec<Vec<usize>>,
+    neighbours: Lists,
     /// For each player, the obstacle points within sensing distance of it.
-    obstacles_of: Vec<Vec<usize>>,
+    obstacles_of: Lists,
     /// Unit directions of the fallback ring, relative to the descent direction.
-    ring: Vec<Vec2>,
+    ring: std::sync::Arc<[Vec2]>,
 }
 
 /// The running choice among candidate strategies: meet the hard constraints; then the soft
@@ -160,6 +160,54 @@ impl Pick {
     }
 }
 
+/// Per-player index lists in one allocation.
+struct Lists {
+    items: Vec<usize>,
+    /// End of each player's list in `items`.
+    ends: Vec<usize>,
+}
+
+impl Lists {
+    fn with_capacity(players: usize, items: usize) -> Self {
+        Self {
+            items: Vec::with_capacity(items),
+            ends: Vec::with_capacity(players),
+        }
+    }
+
+    fn push(&mut self, list: impl IntoIterator<Item = usize>) {
+        self.items.extend(list);
+        self.ends.push(self.items.len());
+    }
+
+    fn get(&self, a: usize) -> &[usize] {
+        let start = if a == 0 { 0 } else { self.ends[a - 1] };
+        &self.items[start..self.ends[a]]
+    }
+}
+
+/// The unit directions of a ring of `k` candidates, computed once per `k` and thread.
+fn ring(k: u32) -> std::sync::Arc<[Vec2]> {
+    thread_local! {
+        static RINGS: std::cell::RefCell<Vec<(u32, std::sync::Arc<[Vec2]>)>> =
+            const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let k = k.max(1);
+    RINGS.with(|r| {
+        if let Some((_, v)) = r.borrow().iter().find(|(kk, _)| *kk == k) {
+            return v.clone();
+        }
+        let v: std::sync::Arc<[Vec2]> = (0..k)
+            .map(|j| {
+                let a = std::f64::consts::TAU * j as f64 / k as f64;
+                Vec2::new(a.cos(), a.sin())
+            })
+            .collect();
+        r.borrow_mut().push((k, v.clone()));
+        v
+    })
+}
+
 /// One player's best response.
 struct Response {
     strategy: Vec2,
@@ -175,33 +223,22 @@ impl<'a> Game<'a> {
         p.extend_from_slice(&obs.neighbours);
         let s2 = params.sensing_distance * params.sensing_distance;
         let n = p.len();
-        let mut neighbours = Vec::with_capacity(n);
-        let mut obstacles_of = Vec::with_capacity(n);
+        let mut neighbours = Lists::with_capacity(n, n * n);
+        let mut obstacles_of = Lists::with_capacity(n, n * obs.obstacles.len());
         for a in 0..n {
             if a == 0 {
                 // Robot i plays against everything it sensed.
-                neighbours.push((1..n).collect());
-                obstacles_of.push((0..obs.obstacles.len()).collect());
+                neighbours.push(1..n);
+                obstacles_of.push(0..obs.obstacles.len());
             } else {
-                neighbours.push(
-                    (0..n)
-                        .filter(|&b| b != a && (p[a] - p[b]).norm_squared() <= s2)
-                        .collect(),
-                );
+                neighbours.push((0..n).filter(|&b| b != a && (p[a] - p[b]).norm_squared() <= s2));
                 obstacles_of.push(
                     (0..obs.obstacles.len())
-                        .filter(|&k| (p[a] - obs.obstacles[k]).norm_squared() <= s2)
-                        .collect(),
+                        .filter(|&k| (p[a] - obs.obstacles[k]).norm_squared() <= s2),
                 );
             }
         }
-        let k = params.candidate_directions.max(1);
-        let ring = (0..k)
-            .map(|j| {
-                let a = std::f64::consts::TAU * j as f64 / k as f64;
-                Vec2::new(a.cos(), a.sin())
-            })
-            .collect();
+        let ring = ring(params.candidate_directions);
         Self {
             params,
             goal: obs.goal,
@@ -216,8 +253,8 @@ impl<'a> Game<'a> {
     /// Curvature h_a: J_a(p_a + d) = J_a(p_a) + grad . d + h_a |d|^2.
     fn curvature(&self, a: usize) -> f64 {
         let pr = self.params;
-        pr.beta1 + pr.beta2 * self.neighbours[a].len() as f64
-            - pr.beta3 * self.obstacles_of[a].len() as f64
+        pr.beta1 + pr.beta2 * self.neighbours.get(a).len() as f64
+            - pr.beta3 * self.obstacles_of.get(a).len() as f64
     }
 
     /// Cohesion target z for player `a` with respect to neighbour strategy `xb`: the point
@@ -245,12 +282,12 @@ impl<'a> Game<'a> {
         let pr = self.params;
         let mut g = (y - self.goal) * (2.0 * pr.beta1);
         if pr.beta2 != 0.0 {
-            for &b in &self.neighbours[a] {
+            for &b in self.neighbours.get(a) {
                 g += (y - self.cohesion_target(a, b, x[b])) * (2.0 * pr.beta2);
             }
         }
         if pr.beta3 != 0.0 {
-            for &k in &self.obstacles_of[a] {
+            for &k in self.obstacles_of.get(a) {
                 g -= (y - self.obstacles[k]) * (2.0 * pr.beta3);
             }
         }
@@ -275,7 +312,8 @@ impl<'a> Game<'a> {
                 .filter(near),
         );
         out.extend(
-            self.obstacles_of[a]
+            self.obstacles_of
+                .get(a)
                 .iter()
                 .map(|&k| self.obstacles[k])
                 .filter(near),
@@ -432,10 +470,10 @@ impl<'a> Game<'a> {
     fn cost_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> f64 {
         let pr = self.params;
         let mut j = pr.beta1 * (y - self.goal).norm_squared();
-        for &b in &self.neighbours[a] {
+        for &b in self.neighbours.get(a) {
             j += pr.beta2 * (y - self.cohesion_target(a, b, x[b])).norm_squared();
         }
-        for &k in &self.obstacles_of[a] {
+        for &k in self.obstacles_of.get(a) {
             j -= pr.beta3 * (y - self.obstacles[k]).norm_squared();
         }
         j
