@@ -365,21 +365,22 @@ impl<'a> Game<'a> {
         let tau = pr.tau;
         // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
         let violation = |y: Vec2| {
-            let mut v = (0.0_f64, 0.0_f64);
-            for (k, q) in qs.iter().enumerate() {
-                let d = tau - (y - q).norm();
-                if k < hard {
-                    v.0 = v.0.max(d);
-                } else {
-                    v.1 = v.1.max(d);
-                }
-            }
-            v
+            // tau minus the nearest distance of each kind (one square root each).
+            let nearest = |qs: &[Vec2]| {
+                qs.iter()
+                    .map(|q| (y - q).norm_squared())
+                    .fold(f64::INFINITY, f64::min)
+                    .sqrt()
+            };
+            (
+                (tau - nearest(&qs[..hard])).max(0.0),
+                (tau - nearest(&qs[hard..])).max(0.0),
+            )
         };
         const SLACK: f64 = 1e-9;
         let broken = qs
             .iter()
-            .filter(|q| (preferred - *q).norm() < tau - SLACK)
+            .filter(|q| (preferred - *q).norm_squared() < (tau - SLACK) * (tau - SLACK))
             .count() as u32;
         if broken == 0 {
             return Response {
