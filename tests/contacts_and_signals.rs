@@ -213,3 +213,28 @@ fn a_recording_never_overwrites_a_file_that_is_not_one() {
             .starts_with(b"RRF")
     );
 }
+
+#[test]
+fn an_unwritable_recording_path_fails_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("head_on.ron"), HEAD_ON).unwrap();
+    // A file where a directory should be, and a directory that cannot hold files (/proc):
+    // neither can be written, even as root.
+    std::fs::write(dir.path().join("blocker"), "x").unwrap();
+    for out in ["blocker/rec.rrd", "/proc/gamenav-test.rrd"] {
+        let o = gamenav(dir.path(), &["run", "head_on.ron", "--out", out]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(1), "{out}: {stderr}");
+        assert!(stderr.contains("cannot"), "{out}: {stderr}");
+        assert!(
+            !stdout.contains("steps "),
+            "{out}: the run started: {stdout}"
+        );
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("blocker")).unwrap(),
+        "x"
+    );
+}
