@@ -184,6 +184,13 @@ impl Physics {
         }
     }
 
+    /// Corrupts robot `robot`'s velocity with NaN, bypassing every guard: only for tests of
+    /// the quarantine path.
+    #[doc(hidden)]
+    pub fn corrupt_velocity_for_tests(&mut self, robot: usize) {
+        self.world.bodies[self.robots[robot]].set_linvel(Vector::new(f32::NAN, 0.0), true);
+    }
+
     /// Runs the physics steps of one control step and reports the contacts seen.
     pub fn step_control(&mut self) -> Result<ContactReport, QuarantineError> {
         let dt = self.world.integration_parameters.dt;

@@ -120,3 +120,23 @@ World(
     assert!(s.escapes > 0);
     assert!(s.last.cohesion > 0.6, "{s}");
 }
+
+#[test]
+fn a_body_rapier_quarantines_ends_the_run_with_an_error() {
+    let w = gamenav::world::load(&common::root().join("worlds/obstacle_field.ron")).unwrap();
+    let mut physics = gamenav::physics::Physics::new(&w);
+    assert!(physics.step_control().is_ok());
+    physics.corrupt_velocity_for_tests(3);
+    let err = physics
+        .step_control()
+        .expect_err("a NaN body must not pass silently");
+    assert_eq!(err.robot, 3);
+    assert!(err.to_string().contains("robot 3"), "{err}");
+    // The other robots stay finite.
+    assert!(
+        physics
+            .positions()
+            .iter()
+            .all(|p| p.x.is_finite() && p.y.is_finite())
+    );
+}
