@@ -191,14 +191,18 @@ impl Simulation {
     pub fn step(&mut self) -> Result<(), SimError> {
         let (goal, _) = self.goal_now();
         let w = &self.world;
+        let grid = sensing::Grid::new(&self.positions, w.game.sensing_distance);
+        let mut scratch = Vec::new();
         self.decisions = (0..self.positions.len())
             .map(|i| {
-                let mut obs = sensing::observe(
+                let mut obs = sensing::observe_indexed(
                     &self.positions,
+                    &grid,
                     &w.obstacles,
                     i,
                     goal,
                     w.game.sensing_distance,
+                    &mut scratch,
                 );
                 if self.noise > 0.0 {
                     add_sensor_noise(
