@@ -81,6 +81,10 @@ pub struct Simulation {
     metrics: Metrics,
 }
 
+/// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
+/// worth the scheduling.
+pub const PARALLEL_GAMES_FROM: usize = 64;
+
 /// A robot's own random stream for one step of one of the run's streams: a pure function
 /// of (stream seed, step, robot), so results do not depend on the order robots are visited.
 fn step_rng(seed: u64, step: u64, robot: usize) -> ChaCha8Rng {
@@ -192,29 +196,37 @@ impl Simulation {
         let (goal, _) = self.goal_now();
         let w = &self.world;
         let grid = sensing::Grid::new(&self.positions, w.game.sensing_distance);
-        let mut scratch = Vec::new();
-        self.decisions = (0..self.positions.len())
-            .map(|i| {
-                let mut obs = sensing::observe_indexed(
-                    &self.positions,
-                    &grid,
-                    &w.obstacles,
-                    i,
-                    goal,
-                    w.game.sensing_distance,
-                    &mut scratch,
+        let decide = |scratch: &mut Vec<usize>, i: usize| {
+            let mut obs = sensing::observe_indexed(
+                &self.positions,
+                &grid,
+                &w.obstacles,
+                i,
+                goal,
+                w.game.sensing_distance,
+                scratch,
+            );
+            if self.noise > 0.0 {
+                add_sensor_noise(
+                    &mut obs,
+                    self.noise,
+                    &mut step_rng(self.noise_seed, self.step, i),
                 );
-                if self.noise > 0.0 {
-                    add_sensor_noise(
-                        &mut obs,
-                        self.noise,
-                        &mut step_rng(self.noise_seed, self.step, i),
-                    );
-                }
-                self.controller
-                    .decide(&obs, &mut step_rng(self.controller_seed, self.step, i))
-            })
-            .collect();
+            }
+            self.controller
+                .decide(&obs, &mut step_rng(self.controller_seed, self.step, i))
+        };
+        let n = self.positions.len();
+        // The games of a step are independent given the snapshot: solve them in parallel on
+        // large teams (each robot's draws depend only on (step, robot), so the result is the
+        // same for any number of threads).
+        self.decisions = if n >= PARALLEL_GAMES_FROM {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().map_init(Vec::new, decide).collect()
+        } else {
+            let mut scratch = Vec::new();
+            (0..n).map(|i| decide(&mut scratch, i)).collect()
+        };
         let targets: Vec<Vec2> = self.decisions.iter().map(|d| d.velocity).collect();
         if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
             return Err(SimError::NonFiniteTarget {
