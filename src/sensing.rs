@@ -66,7 +66,7 @@ impl Grid {
 }
 
 /// The observation of robot `i`, finding its neighbours through `grid`.
-pub fn observe_indexed(
+pub fn observe(
     positions: &[Vec2],
     grid: &Grid,
     obstacles: &[Shape],
@@ -89,36 +89,8 @@ pub fn observe_indexed(
     }
 }
 
-/// The observation of robot `i` given the true positions (all-pairs scan).
-pub fn observe(
-    positions: &[Vec2],
-    obstacles: &[Shape],
-    i: usize,
-    goal: Vec2,
-    sensing_distance: f64,
-) -> Observation {
-    let p = positions[i];
-    let s2 = sensing_distance * sensing_distance;
-    let neighbours = positions
-        .iter()
-        .enumerate()
-        .filter(|&(j, q)| j != i && (q - p).norm_squared() <= s2)
-        .map(|(_, q)| *q)
-        .collect();
-    let obstacles = obstacles
-        .iter()
-        .filter(|o| o.signed_distance(p) <= sensing_distance)
-        .map(|o| o.nearest_boundary_point(p))
-        .collect();
-    Observation {
-        position: p,
-        neighbours,
-        obstacles,
-        goal,
-    }
-}
-
-/// Indices of the robots within sensing distance of each robot (the sensing graph).
+/// Indices of the robots within sensing distance of each robot, by all-pairs scan: the
+/// reference the grid is tested against.
 pub fn neighbour_lists(positions: &[Vec2], sensing_distance: f64) -> Vec<Vec<usize>> {
     let s2 = sensing_distance * sensing_distance;
     (0..positions.len())

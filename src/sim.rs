@@ -197,7 +197,7 @@ impl Simulation {
         let w = &self.world;
         let grid = sensing::Grid::new(&self.positions, w.game.sensing_distance);
         let decide = |scratch: &mut Vec<usize>, i: usize| {
-            let mut obs = sensing::observe_indexed(
+            let mut obs = sensing::observe(
                 &self.positions,
                 &grid,
                 &w.obstacles,

@@ -145,7 +145,6 @@ impl Pick {
     }
 
     fn offer(&mut self, y: Vec2, vh: f64, vs: f64, c: f64) {
-        const SLACK: f64 = 1e-9;
         if vh <= SLACK {
             let vs = if vs <= SLACK { 0.0 } else { vs };
             if self
@@ -159,6 +158,10 @@ impl Pick {
         }
     }
 }
+
+/// How far inside a tau-disk a strategy may lie and still count as feasible (rounding of
+/// the computed circle crossings), m.
+const SLACK: f64 = 1e-9;
 
 /// Per-player index lists in one allocation.
 struct Lists {
@@ -377,7 +380,6 @@ impl<'a> Game<'a> {
                 (tau - nearest(&qs[hard..])).max(0.0),
             )
         };
-        const SLACK: f64 = 1e-9;
         let broken = qs
             .iter()
             .filter(|q| (preferred - *q).norm_squared() < (tau - SLACK) * (tau - SLACK))

@@ -109,6 +109,13 @@ impl Plan {
         s
     }
 
+    /// Index of the configuration (method, noise) in the plan.
+    fn config_index(&self, method: Method, noise: f64) -> Option<usize> {
+        self.configs
+            .iter()
+            .position(|c| c.method == method && c.noise == noise)
+    }
+
     fn parse(text: &str) -> anyhow::Result<Plan> {
         let mut plan = Plan {
             worlds: vec![],
@@ -223,9 +230,8 @@ pub type Curves = BTreeMap<(usize, usize), Vec<[Sums; 4]>>;
 
 /// Folds one run into its record and its per-step curve values.
 struct RunObserver {
-    record: RunRecord,
+    row: RunObserverHandle,
     series: Vec<[f64; 4]>,
-    ideal: f64,
 }
 
 impl Observer for RunObserver {
@@ -237,8 +243,7 @@ impl Observer for RunObserver {
             m.nearest_obstacle_mean,
             m.distance_to_goal,
         ]);
-        self.record.observe(world, f, self.ideal);
-        Ok(())
+        self.row.on_frame(world, f)
     }
 }
 
@@ -280,15 +285,13 @@ pub fn run_one(
 ) -> anyhow::Result<(RunRecord, Vec<[f64; 4]>)> {
     let w = world.instance(instance).map_err(anyhow::Error::msg)?;
     let mut obs = RunObserver {
-        record: RunRecord::new(&w.name, instance, config.method, config.noise),
+        row: RunObserverHandle::new(&w, config.method, config.noise),
         series: Vec::with_capacity(w.max_steps as usize + 1),
-        ideal: w.game.ideal_distance,
     };
     let max = w.max_steps;
     let mut sim = Simulation::with(w, config.method, config.noise);
     sim.run(max, &mut [&mut obs])?;
-    obs.record.finish();
-    Ok((obs.record, obs.series))
+    Ok((obs.row.finish(), obs.series))
 }
 
 /// Options of `gamenav eval`.
@@ -535,10 +538,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
     let keys = plan.keys();
     let index_of = |world: &str, method: Method, noise: f64, instance: u64| -> Option<usize> {
         let w = names.iter().position(|n| n == world)?;
-        let c = plan
-            .configs
-            .iter()
-            .position(|c| c.method == method && c.noise == noise)?;
+        let c = plan.config_index(method, noise)?;
         keys.iter()
             .position(|k| k.world == w && k.config == c && k.instance == instance)
     };
@@ -571,9 +571,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
             let method = Method::parse(f[1]).with_context(|| format!("bad method in {line:?}"))?;
             let noise: f64 = f[2].parse()?;
             let c = plan
-                .configs
-                .iter()
-                .position(|c| c.method == method && c.noise == noise)
+                .config_index(method, noise)
                 .with_context(|| format!("config outside the plan in {line:?}"))?;
             let step: usize = f[3].parse()?;
             let k = CURVE_METRICS
