@@ -6,6 +6,7 @@
 //! each control step: [`sensing`] -> [`controller`] -> [`physics`] -> [`metrics`] ->
 //! observers ([`record::Recorder`], [`summary::Summary`]).
 
+pub mod bench;
 pub mod controller;
 pub mod eval;
 pub mod geom;
@@ -52,7 +53,7 @@ pub fn run_method(
         Some(path) => Some(record::Recorder::create(
             path,
             &world,
-            record::DEFAULT_TRAIL,
+            record::default_trail(world.robot_count()),
         )?),
         None => None,
     };

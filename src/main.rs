@@ -125,11 +125,47 @@ enum Command {
         #[arg(long, default_value = "eval", value_name = "DIR")]
         out: PathBuf,
     },
+    /// Measure what a swarm costs: physics only, the full headless simulation and the full
+    /// simulation with recording, side by side, on the generated swarm world.
+    ///
+    /// Prints, per team size, the real-time factor of each variant, robot-steps per second,
+    /// the ratios full/physics and recorded/full, recording bytes per robot per frame, peak
+    /// memory, and game and eigensolver iterations (medians of --repeats alternating runs).
+    Bench {
+        /// Team sizes.
+        #[arg(long, value_delimiter = ',', default_value = "100,1000,10000", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        robots: Vec<u64>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 10.0, value_parser = parse_seconds)]
+        seconds: f64,
+        /// Runs of each variant (the median is reported).
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
+        repeats: u64,
+        /// Methods, compared side by side.
+        #[arg(long, value_delimiter = ',', default_value = "game", value_parser = parse_method)]
+        method: Vec<Method>,
+        /// Where the recordings are written while measuring (deleted afterwards).
+        #[arg(long, default_value = "recordings", value_name = "DIR")]
+        scratch: PathBuf,
+        /// Print the swarm world of N robots as RON (worlds/swarm_10k.ron is N = 10000)
+        /// and exit.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        world_text: Option<u64>,
+    },
     /// Load and validate a world file, and print what it holds.
     Check {
         /// World file (RON).
         world: PathBuf,
     },
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= 1e5 => Ok(x),
+        _ => Err(format!(
+            "{s:?}: simulated seconds must be above 0 and at most 100000"
+        )),
+    }
 }
 
 fn main() -> ExitCode {
@@ -239,6 +275,38 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     out.display()
                 );
             }
+            Ok(())
+        }
+        Command::Bench {
+            robots,
+            seconds,
+            repeats,
+            method,
+            scratch,
+            world_text,
+        } => {
+            if let Some(n) = world_text {
+                print!("{}", gamenav::bench::swarm_world_text(n as usize));
+                return Ok(());
+            }
+            std::fs::create_dir_all(&scratch).map_err(|e| {
+                anyhow::anyhow!("cannot create directory {}: {e}", scratch.display())
+            })?;
+            let robots: Vec<usize> = robots.iter().map(|&n| n as usize).collect();
+            println!(
+                "bench: swarm world, {} simulated s per run, {repeats} alternating repeats, {} threads",
+                seconds,
+                rayon::current_num_threads()
+            );
+            let rows = gamenav::bench::run(
+                &robots,
+                &method,
+                seconds,
+                repeats as usize,
+                &scratch,
+                &mut |line| eprintln!("bench: {line}"),
+            )?;
+            print!("{}", gamenav::bench::table(&rows));
             Ok(())
         }
         Command::Merge { dirs, out } => {

@@ -1,6 +1,7 @@
 //! The paper's metrics (Section IV), as pure functions of a frame's state.
 
 use crate::geom::{Shape, Vec2};
+use crate::sensing::Neighbours;
 
 /// Team metrics of one frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -23,36 +24,80 @@ pub struct Metrics {
     pub reached: bool,
 }
 
-/// Computes a frame's metrics.
-#[allow(clippy::too_many_arguments)]
-pub fn measure(
-    positions: &[Vec2],
-    velocities: &[Vec2],
-    robot_radius: f64,
-    obstacles: &[Shape],
-    goal: Vec2,
-    goal_final: bool,
-    reach_threshold: f64,
-    sensing_distance: f64,
-) -> Metrics {
-    let c = centroid(positions);
-    let distance_to_goal = (c - goal).norm();
-    let (nearest_obstacle_mean, nearest_obstacle_min) =
-        nearest_obstacle(positions, robot_radius, obstacles);
-    Metrics {
-        cohesion: cohesion(positions),
-        connectivity: connectivity(positions, sensing_distance),
-        nearest_obstacle_mean,
-        nearest_obstacle_min,
-        distance_to_goal,
-        mean_speed: if velocities.is_empty() {
-            0.0
-        } else {
-            velocities.iter().map(|v| v.norm()).sum::<f64>() / velocities.len() as f64
-        },
-        reached: goal_final && distance_to_goal < reach_threshold,
+/// Computes a frame's metrics, keeping what helps the next frame (the previous Fiedler
+/// vector, the previous frame's sort orders): the answers do not depend on that state, only
+/// the time they take.
+#[derive(Debug, Default)]
+pub struct Meter {
+    cohesion: Cohesion,
+    connectivity: Connectivity,
+}
+
+impl Meter {
+    /// A meter with nothing to warm-start from.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The metrics of a frame; `neighbours` are the robots' neighbours within the sensing
+    /// distance (the connectivity graph's edges).
+    #[allow(clippy::too_many_arguments)]
+    pub fn measure(
+        &mut self,
+        positions: &[Vec2],
+        neighbours: &Neighbours,
+        velocities: &[Vec2],
+        robot_radius: f64,
+        obstacles: &[Shape],
+        goal: Vec2,
+        goal_final: bool,
+        reach_threshold: f64,
+    ) -> Metrics {
+        let c = centroid(positions);
+        let distance_to_goal = (c - goal).norm();
+        let (nearest_obstacle_mean, nearest_obstacle_min) =
+            nearest_obstacle(positions, robot_radius, obstacles);
+        let (cohesion, connectivity) = {
+            let Self {
+                cohesion,
+                connectivity,
+            } = self;
+            if positions.len() >= PARALLEL_METRICS_FROM {
+                rayon::join(
+                    || cohesion.mean_pairwise_distance(positions),
+                    || connectivity.percentage(positions, neighbours),
+                )
+            } else {
+                (
+                    cohesion.mean_pairwise_distance(positions),
+                    connectivity.percentage(positions, neighbours),
+                )
+            }
+        };
+        Metrics {
+            cohesion,
+            connectivity,
+            nearest_obstacle_mean,
+            nearest_obstacle_min,
+            distance_to_goal,
+            mean_speed: if velocities.is_empty() {
+                0.0
+            } else {
+                velocities.iter().map(|v| v.norm()).sum::<f64>() / velocities.len() as f64
+            },
+            reached: goal_final && distance_to_goal < reach_threshold,
+        }
+    }
+
+    /// Iterations of the sparse eigensolver at the last frame (0 when the dense solver or
+    /// the connected-components test answered).
+    pub fn last_eigensolver_iterations(&self) -> u32 {
+        self.connectivity.last_iterations
     }
 }
+
+/// Team size from which cohesion and connectivity are computed side by side (rayon).
+const PARALLEL_METRICS_FROM: usize = 500;
 
 /// Geometric centre of the team.
 pub fn centroid(positions: &[Vec2]) -> Vec2 {
@@ -62,7 +107,7 @@ pub fn centroid(positions: &[Vec2]) -> Vec2 {
     positions.iter().sum::<Vec2>() / positions.len() as f64
 }
 
-/// Mean pairwise distance.
+/// Mean pairwise distance, exactly (all pairs).
 pub fn cohesion(positions: &[Vec2]) -> f64 {
     let n = positions.len();
     if n < 2 {
@@ -70,11 +115,100 @@ pub fn cohesion(positions: &[Vec2]) -> f64 {
     }
     let mut sum = 0.0;
     for i in 0..n {
-        for j in i + 1..n {
-            sum += (positions[i] - positions[j]).norm();
+        let p = positions[i];
+        // Four partial sums let the compiler vectorise the square roots.
+        let mut s = [0.0; 4];
+        let rest = &positions[i + 1..];
+        let mut chunks = rest.chunks_exact(4);
+        for c in &mut chunks {
+            for k in 0..4 {
+                s[k] += (c[k] - p).norm();
+            }
         }
+        for q in chunks.remainder() {
+            s[0] += (q - p).norm();
+        }
+        sum += (s[0] + s[1]) + (s[2] + s[3]);
     }
     sum / (n * (n - 1) / 2) as f64
+}
+
+/// Team sizes up to which cohesion is the exact all-pairs mean (about 130,000 pairs);
+/// above, the projection formula of [`Cohesion`].
+pub const EXACT_COHESION_MAX: usize = 512;
+
+/// Directions of the projection formula.
+pub const COHESION_DIRECTIONS: usize = 64;
+
+/// Worst-case relative error of the projection formula with [`COHESION_DIRECTIONS`]
+/// directions (reached only if every pair points the same unlucky way).
+pub const COHESION_MAX_RELATIVE_ERROR: f64 = 2.1e-4;
+
+/// Mean pairwise distance of large teams in O(K N) per frame, by Cauchy's projection formula:
+/// in the plane |v| = (1/2) of the integral over directions u in [0, pi) of |v . u|, and the
+/// sum of |a_i - a_j| over all pairs of numbers is sum_k a_(k) (2k - n + 1) once they are
+/// sorted. The integral is the midpoint rule over K directions (relative error at most
+/// [`COHESION_MAX_RELATIVE_ERROR`] for any positions); each direction keeps the previous
+/// frame's order, so re-sorting the slightly moved projections is nearly linear.
+#[derive(Debug, Default)]
+struct Cohesion {
+    orders: Vec<Vec<u32>>,
+}
+
+impl Cohesion {
+    fn mean_pairwise_distance(&mut self, positions: &[Vec2]) -> f64 {
+        let n = positions.len();
+        if n <= EXACT_COHESION_MAX {
+            return cohesion(positions);
+        }
+        if self.orders.len() != COHESION_DIRECTIONS || self.orders[0].len() != n {
+            self.orders = vec![(0..n as u32).collect(); COHESION_DIRECTIONS];
+        }
+        use rayon::prelude::*;
+        let sums: Vec<f64> = self
+            .orders
+            .par_iter_mut()
+            .enumerate()
+            .map(|(k, order)| {
+                let angle = (k as f64 + 0.5) * std::f64::consts::PI / COHESION_DIRECTIONS as f64;
+                let u = Vec2::new(angle.cos(), angle.sin());
+                let a: Vec<f64> = positions.iter().map(|p| p.dot(&u)).collect();
+                sort_by_key(order, &a);
+                order
+                    .iter()
+                    .enumerate()
+                    .map(|(m, &i)| a[i as usize] * (2.0 * m as f64 - n as f64 + 1.0))
+                    .sum::<f64>()
+            })
+            .collect();
+        let total =
+            sums.iter().sum::<f64>() * std::f64::consts::PI / (2.0 * COHESION_DIRECTIONS as f64);
+        total / (n as f64 * (n as f64 - 1.0) / 2.0)
+    }
+}
+
+/// Sorts `order` by `key[order[m]]` (ties by index): insertion sort while that stays cheap
+/// (the order is nearly right: the previous frame's), a full sort otherwise.
+fn sort_by_key(order: &mut [u32], key: &[f64]) {
+    let less = |a: u32, b: u32| (key[a as usize], a) < (key[b as usize], b);
+    let mut budget = 16 * order.len();
+    for m in 1..order.len() {
+        let x = order[m];
+        let mut j = m;
+        while j > 0 && less(x, order[j - 1]) {
+            order[j] = order[j - 1];
+            j -= 1;
+            if budget == 0 {
+                order[j] = x;
+                order.sort_unstable_by(|&a, &b| {
+                    key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b))
+                });
+                return;
+            }
+            budget -= 1;
+        }
+        order[j] = x;
+    }
 }
 
 /// Mean and minimum over robots of the surface-to-surface distance to the nearest obstacle.
@@ -114,8 +248,9 @@ pub fn laplacian(positions: &[Vec2], range: f64) -> nalgebra::DMatrix<f64> {
 }
 
 /// Algebraic connectivity lambda2 (the Laplacian's second-smallest eigenvalue), by nalgebra's
-/// symmetric eigendecomposition.
-pub fn algebraic_connectivity(positions: &[Vec2], range: f64) -> f64 {
+/// dense symmetric eigendecomposition: O(N^3), the reference the sparse solver is tested
+/// against.
+pub fn algebraic_connectivity_dense(positions: &[Vec2], range: f64) -> f64 {
     if positions.len() < 2 {
         return 0.0;
     }
@@ -125,12 +260,273 @@ pub fn algebraic_connectivity(positions: &[Vec2], range: f64) -> f64 {
     ev[1].max(0.0)
 }
 
+fn dense_lambda2(graph: &Graph) -> f64 {
+    let n = graph.len();
+    let mut l = nalgebra::DMatrix::zeros(n, n);
+    for i in 0..n {
+        l[(i, i)] = graph.degree(i);
+        for &j in graph.of(i) {
+            l[(i, j as usize)] = -1.0;
+        }
+    }
+    let eig = nalgebra::SymmetricEigen::new(l);
+    let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
+    ev.sort_by(f64::total_cmp);
+    ev[1].max(0.0)
+}
+
+/// Algebraic connectivity lambda2, by whichever solver suits the team size.
+pub fn algebraic_connectivity(positions: &[Vec2], range: f64) -> f64 {
+    Connectivity::default().lambda2(positions, &Neighbours::new(positions, range))
+}
+
 /// The paper's connectivity percentage: 100 * lambda2 / N.
 pub fn connectivity(positions: &[Vec2], range: f64) -> f64 {
-    if positions.len() < 2 {
-        return 0.0;
+    Connectivity::default().percentage(positions, &Neighbours::new(positions, range))
+}
+
+/// Team sizes up to which lambda2 comes from the dense eigendecomposition; above, from the
+/// sparse solver. Measured (`cargo test --release metrics -- --ignored --nocapture`):
+/// the two cost the same near 60 robots on this machine.
+pub const DENSE_CONNECTIVITY_MAX: usize = 64;
+
+/// The sparse solver stops when the eigen-residual |L x - theta x| is below this fraction of
+/// theta (theta is then within that fraction of an eigenvalue).
+pub const EIGEN_TOLERANCE: f64 = 1e-7;
+
+/// Iteration bound of the sparse solver.
+pub const EIGEN_MAX_ITERATIONS: u32 = 5000;
+
+/// lambda2 of the sensing graph, warm-started from the previous frame's Fiedler vector.
+///
+/// A disconnected graph has lambda2 = 0 exactly (found by a breadth-first search). Otherwise
+/// the sparse solver is LOBPCG with one vector (Knyazev 2001) on the complement of the
+/// constant vector (the Laplacian's null space), with the Jacobi preconditioner: every
+/// iteration one sparse product L w over the neighbour lists and a 3 x 3 Rayleigh-Ritz
+/// problem. Its start is the previous frame's Fiedler vector, or, at the first frame, the
+/// robots' coordinate along the team's long axis (the shape of the Fiedler vector of an
+/// elongated team).
+#[derive(Debug, Default)]
+struct Connectivity {
+    fiedler: Vec<f64>,
+    last_iterations: u32,
+}
+
+/// The sensing graph: the neighbour lists.
+type Graph = Neighbours;
+
+impl Neighbours {
+    fn degree(&self, i: usize) -> f64 {
+        self.of(i).len() as f64
     }
-    100.0 * algebraic_connectivity(positions, range) / positions.len() as f64
+
+    fn connected(&self) -> bool {
+        let n = self.len();
+        let mut seen = vec![false; n];
+        let mut stack = vec![0usize];
+        seen[0] = true;
+        let mut count = 1;
+        while let Some(i) = stack.pop() {
+            for &j in self.of(i) {
+                if !seen[j as usize] {
+                    seen[j as usize] = true;
+                    count += 1;
+                    stack.push(j as usize);
+                }
+            }
+        }
+        count == n
+    }
+
+    /// y = L x.
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        for (i, yi) in y.iter_mut().enumerate() {
+            let s: f64 = self.of(i).iter().map(|&j| x[j as usize]).sum();
+            *yi = self.degree(i) * x[i] - s;
+        }
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Removes the mean (the component along the constant vector).
+fn deflate(x: &mut [f64]) {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    x.iter_mut().for_each(|v| *v -= mean);
+}
+
+impl Connectivity {
+    fn percentage(&mut self, positions: &[Vec2], graph: &Graph) -> f64 {
+        if positions.len() < 2 {
+            return 0.0;
+        }
+        100.0 * self.lambda2(positions, graph) / positions.len() as f64
+    }
+
+    fn lambda2(&mut self, positions: &[Vec2], graph: &Graph) -> f64 {
+        self.last_iterations = 0;
+        let n = positions.len();
+        if n < 2 {
+            return 0.0;
+        }
+        if n <= DENSE_CONNECTIVITY_MAX {
+            return dense_lambda2(graph);
+        }
+        if !graph.connected() {
+            return 0.0;
+        }
+        if self.fiedler.len() != n {
+            self.fiedler = long_axis_coordinate(positions);
+        }
+        let (theta, iterations) = lobpcg_lambda2(graph, &mut self.fiedler);
+        self.last_iterations = iterations;
+        theta.max(0.0)
+    }
+}
+
+/// Each robot's coordinate along the principal axis of the team's positions.
+fn long_axis_coordinate(positions: &[Vec2]) -> Vec<f64> {
+    let c = centroid(positions);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in positions {
+        let d = p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let u = Vec2::new(angle.cos(), angle.sin());
+    // A small deterministic ripple keeps the start away from exact symmetries.
+    positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p - c).dot(&u) + 1e-3 * ((i as f64) * 0.618_033_988_75).fract())
+        .collect()
+}
+
+/// LOBPCG for the smallest eigenvalue of L on the complement of the constant vector, from
+/// (and into) `x`. Returns (lambda, iterations).
+fn lobpcg_lambda2(graph: &Graph, x: &mut Vec<f64>) -> (f64, u32) {
+    let n = graph.len();
+    let inv_degree: Vec<f64> = (0..n).map(|i| 1.0 / graph.degree(i).max(1.0)).collect();
+    let normalise = |v: &mut [f64]| {
+        let norm = dot(v, v).sqrt();
+        v.iter_mut().for_each(|a| *a /= norm);
+    };
+    deflate(x);
+    let norm = dot(x, x).sqrt();
+    if norm == 0.0 || !norm.is_finite() {
+        *x = (0..n)
+            .map(|i| ((i as f64) * 0.618_033_988_75).fract())
+            .collect();
+        deflate(x);
+    }
+    normalise(x);
+    let mut lx = vec![0.0; n];
+    graph.apply(x, &mut lx);
+    let mut theta = dot(x, &lx);
+    // The search direction and its L-product (none at the first iteration).
+    let mut p: Option<(Vec<f64>, Vec<f64>)> = None;
+    let mut iterations = 0;
+    while iterations < EIGEN_MAX_ITERATIONS {
+        if iterations % 64 == 63 {
+            // Refresh L x: the updates below accumulate rounding.
+            graph.apply(x, &mut lx);
+            theta = dot(x, &lx);
+        }
+        let mut w: Vec<f64> = (0..n).map(|i| lx[i] - theta * x[i]).collect();
+        if dot(&w, &w).sqrt() <= EIGEN_TOLERANCE * theta.abs() {
+            break;
+        }
+        iterations += 1;
+        w.iter_mut().zip(&inv_degree).for_each(|(a, d)| *a *= d);
+        deflate(&mut w);
+        // Orthonormal basis [x, w, p] (Gram-Schmidt, twice), with the L-products alongside:
+        // one sparse product per iteration, for w.
+        let mut basis: Vec<(Vec<f64>, Vec<f64>)> = vec![(x.clone(), lx.clone())];
+        let add =
+            |mut v: Vec<f64>, mut lv: Option<Vec<f64>>, basis: &mut Vec<(Vec<f64>, Vec<f64>)>| {
+                let before = dot(&v, &v).sqrt();
+                // Gram-Schmidt, repeated only when it cancelled most of v ("twice is enough").
+                let mut norm = before;
+                for pass in 0..2 {
+                    let last = norm;
+                    for (q, lq) in basis.iter() {
+                        let c = dot(q, &v);
+                        v.iter_mut().zip(q).for_each(|(a, b)| *a -= c * b);
+                        if let Some(lv) = lv.as_mut() {
+                            lv.iter_mut()
+                                .zip(lq)
+                                .for_each(|(a, b): (&mut f64, &f64)| *a -= c * b);
+                        }
+                    }
+                    norm = dot(&v, &v).sqrt();
+                    if pass == 0 && norm > 0.5 * last {
+                        break;
+                    }
+                }
+                let after = norm;
+                if after == 0.0 || after <= 1e-10 * before {
+                    return;
+                }
+                v.iter_mut().for_each(|a| *a /= after);
+                let lv = match lv {
+                    Some(mut lv) => {
+                        lv.iter_mut().for_each(|a| *a /= after);
+                        lv
+                    }
+                    None => {
+                        let mut lv = vec![0.0; v.len()];
+                        graph.apply(&v, &mut lv);
+                        lv
+                    }
+                };
+                basis.push((v, lv));
+            };
+        add(w, None, &mut basis);
+        if let Some((pv, lpv)) = p.take() {
+            add(pv, Some(lpv), &mut basis);
+        }
+        let m = basis.len();
+        let mut a = nalgebra::DMatrix::zeros(m, m);
+        for i in 0..m {
+            for j in i..m {
+                let v = if i == j {
+                    dot(&basis[i].0, &basis[i].1)
+                } else {
+                    0.5 * (dot(&basis[i].0, &basis[j].1) + dot(&basis[j].0, &basis[i].1))
+                };
+                a[(i, j)] = v;
+                a[(j, i)] = v;
+            }
+        }
+        let eig = nalgebra::SymmetricEigen::new(a);
+        let k = (0..m)
+            .min_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]))
+            .expect("non-empty basis");
+        let c = eig.eigenvectors.column(k);
+        theta = eig.eigenvalues[k];
+        // New x = basis c; new p = its part outside the old x.
+        let mut pv = vec![0.0; n];
+        let mut lpv = vec![0.0; n];
+        for (idx, (q, lq)) in basis.iter().enumerate().skip(1) {
+            let ci = c[idx];
+            pv.iter_mut().zip(q).for_each(|(a, b)| *a += ci * b);
+            lpv.iter_mut().zip(lq).for_each(|(a, b)| *a += ci * b);
+        }
+        let (x0, lx0) = &basis[0];
+        for i in 0..n {
+            x[i] = c[0] * x0[i] + pv[i];
+            lx[i] = c[0] * lx0[i] + lpv[i];
+        }
+        let norm = dot(x, x).sqrt();
+        x.iter_mut().for_each(|v| *v /= norm);
+        lx.iter_mut().for_each(|v| *v /= norm);
+        p = Some((pv, lpv));
+    }
+    (theta, iterations)
 }
 
 #[cfg(test)]
@@ -147,6 +543,179 @@ mod tests {
         // A path of 3: lambda2 = 1.
         let path = vec![v2(0.0, 0.0), v2(1.0, 0.0), v2(2.0, 0.0)];
         assert!((algebraic_connectivity(&path, 1.0) - 1.0).abs() < 1e-9);
+    }
+
+    fn random_team(rng: &mut rand_chacha::ChaCha8Rng, n: usize, spacing: f64) -> Vec<Vec2> {
+        use rand::Rng;
+        let columns = (n as f64).sqrt().ceil() as usize;
+        (0..n)
+            .map(|k| {
+                v2(
+                    (k % columns) as f64 * spacing + rng.random_range(-0.4..0.4) * spacing,
+                    (k / columns) as f64 * spacing + rng.random_range(-0.4..0.4) * spacing,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sparse_lambda2_matches_the_dense_answer() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut checked = 0;
+        for case in 0..60 {
+            let n = rng.random_range(DENSE_CONNECTIVITY_MAX + 1..=300);
+            let team = random_team(&mut rng, n, 1.0);
+            let range = rng.random_range(1.2..3.0);
+            let dense = algebraic_connectivity_dense(&team, range);
+            let mut c = Connectivity::default();
+            let sparse = c.lambda2(&team, &Neighbours::new(&team, range));
+            if dense < 1e-9 {
+                assert_eq!(sparse, 0.0, "case {case}: disconnected graph");
+                continue;
+            }
+            let rel = (sparse - dense).abs() / dense;
+            assert!(
+                rel < 1e-6,
+                "case {case}: n {n}: sparse {sparse} dense {dense} rel {rel:e}"
+            );
+            // Warm-started from this answer after a small move, it still agrees.
+            let moved: Vec<Vec2> = team
+                .iter()
+                .map(|p| p + v2(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05)))
+                .collect();
+            let dense = algebraic_connectivity_dense(&moved, range);
+            let sparse = c.lambda2(&moved, &Neighbours::new(&moved, range));
+            if dense > 1e-9 {
+                let rel = (sparse - dense).abs() / dense;
+                assert!(
+                    rel < 1e-6,
+                    "case {case} moved: sparse {sparse} dense {dense}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 30, "only {checked} connected cases");
+    }
+
+    #[test]
+    fn a_split_team_has_zero_connectivity_at_any_size() {
+        let mut team: Vec<Vec2> = (0..100).map(|i| v2(i as f64 * 0.5, 0.0)).collect();
+        team.extend((0..100).map(|i| v2(i as f64 * 0.5, 50.0)));
+        assert_eq!(algebraic_connectivity(&team, 1.0), 0.0);
+    }
+
+    #[test]
+    fn projected_cohesion_is_within_its_bound() {
+        use rand::{Rng, SeedableRng};
+        // The bound itself: the midpoint rule for a single pair at its worst angle.
+        let k = COHESION_DIRECTIONS as f64;
+        let worst = (0..1000)
+            .map(|s| {
+                let phi = s as f64 / 1000.0 * std::f64::consts::PI / k;
+                let sum: f64 = (0..COHESION_DIRECTIONS)
+                    .map(|j| {
+                        ((j as f64 + 0.5) * std::f64::consts::PI / k - phi)
+                            .cos()
+                            .abs()
+                    })
+                    .sum();
+                (sum * std::f64::consts::PI / (2.0 * k) - 1.0).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < COHESION_MAX_RELATIVE_ERROR, "worst case {worst:e}");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut c = Cohesion::default();
+        for case in 0..4 {
+            let n = EXACT_COHESION_MAX + 1 + rng.random_range(0..500);
+            let mut team = random_team(&mut rng, n, 1.5);
+            for frame in 0..3 {
+                let exact = cohesion(&team);
+                let fast = c.mean_pairwise_distance(&team);
+                let rel = (fast - exact).abs() / exact;
+                assert!(
+                    rel < COHESION_MAX_RELATIVE_ERROR,
+                    "case {case} frame {frame}: {rel:e}"
+                );
+                for p in team.iter_mut() {
+                    *p += v2(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1));
+                }
+            }
+        }
+        // All pairs along one line: the projection is exact up to the bound too.
+        let line: Vec<Vec2> = (0..EXACT_COHESION_MAX + 10)
+            .map(|i| v2(i as f64, 0.0))
+            .collect();
+        let rel = (Cohesion::default().mean_pairwise_distance(&line) - cohesion(&line)).abs()
+            / cohesion(&line);
+        assert!(rel < COHESION_MAX_RELATIVE_ERROR, "line: {rel:e}");
+    }
+
+    /// Timing of the dense and sparse solvers and of the sparse one warm-started on large
+    /// teams (`cargo test --release --lib lambda2_timing -- --ignored --nocapture`): where
+    /// the switch-over size comes from.
+    #[test]
+    #[ignore]
+    fn lambda2_timing() {
+        use rand::{Rng, SeedableRng};
+        use std::time::Instant;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for n in [32, 48, 64, 96, 128, 200, 300] {
+            let team = random_team(&mut rng, n, 1.5);
+            let t = Instant::now();
+            let d = algebraic_connectivity_dense(&team, 2.3);
+            let dense = t.elapsed().as_secs_f64();
+            let mut c = Connectivity::default();
+            let t = Instant::now();
+            let s = c.lambda2(&team, &Neighbours::new(&team, 2.3));
+            let sparse = t.elapsed().as_secs_f64();
+            println!(
+                "n {n}: dense {:.3} ms, sparse cold {:.3} ms ({} it), lambda2 {d:.6} {s:.6}",
+                dense * 1e3,
+                sparse * 1e3,
+                c.last_iterations
+            );
+        }
+        for n in [1000, 10_000] {
+            let mut team = random_team(&mut rng, n, 1.5);
+            let mut c = Connectivity::default();
+            for frame in 0..6 {
+                let t = Instant::now();
+                let s = c.lambda2(&team, &Neighbours::new(&team, 2.3));
+                println!(
+                    "n {n} frame {frame}: {:.2} ms, {} iterations, lambda2 {s:.6e}",
+                    t.elapsed().as_secs_f64() * 1e3,
+                    c.last_iterations
+                );
+                for p in team.iter_mut() {
+                    *p += v2(
+                        0.1 + rng.random_range(-0.01..0.01),
+                        rng.random_range(-0.01..0.01),
+                    );
+                }
+            }
+            let mut co = Cohesion::default();
+            for frame in 0..3 {
+                let t = Instant::now();
+                let v = co.mean_pairwise_distance(&team);
+                println!(
+                    "n {n} cohesion frame {frame}: {:.2} ms ({v:.4})",
+                    t.elapsed().as_secs_f64() * 1e3
+                );
+                for p in team.iter_mut() {
+                    *p += v2(
+                        0.1 + rng.random_range(-0.01..0.01),
+                        rng.random_range(-0.01..0.01),
+                    );
+                }
+            }
+            let t = Instant::now();
+            let v = cohesion(&team);
+            println!(
+                "n {n} cohesion exact: {:.2} ms ({v:.4})",
+                t.elapsed().as_secs_f64() * 1e3
+            );
+        }
     }
 
     #[test]

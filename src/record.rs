@@ -27,6 +27,20 @@ use crate::world::{Goal, World};
 /// How many past frames a trail shows.
 pub const DEFAULT_TRAIL: usize = 60;
 
+/// Teams up to this size get trails by default: a trail re-logs its last frames every frame
+/// (8 bytes per robot per trail frame), which a paper-size team can afford and a swarm
+/// cannot (and would not show legibly).
+pub const TRAIL_MAX_ROBOTS: usize = 50;
+
+/// The trail length a team of `robots` gets by default.
+pub fn default_trail(robots: usize) -> usize {
+    if robots <= TRAIL_MAX_ROBOTS {
+        DEFAULT_TRAIL
+    } else {
+        0
+    }
+}
+
 /// Streams a run into an `.rrd` file, written beside the target and renamed into place by
 /// [`Recorder::finish`].
 pub struct Recorder {
@@ -182,6 +196,22 @@ impl Recorder {
                 .with_colors([blue]),
             )?;
         }
+        rec.log_static(
+            "world/robots",
+            &rerun::Points2D::update_fields()
+                .with_radii([self.radius])
+                .with_colors(self.colors.iter().copied()),
+        )?;
+        rec.log_static(
+            "world/velocities",
+            &rerun::Arrows2D::update_fields()
+                .with_radii([0.02_f32])
+                .with_colors(self.colors.iter().copied()),
+        )?;
+        if let Goal::Fixed(g) = &world.goal {
+            // A fixed goal is logged once, not every frame.
+            log_goal(rec, *g, world.reach_threshold, true)?;
+        }
         if let Goal::Moving { waypoints, .. } = &world.goal {
             rec.log_static(
                 "world/waypoints",
@@ -262,25 +292,51 @@ impl Recorder {
     }
 }
 
+/// The goal and its threshold circle, static (a fixed goal) or at the current time.
+fn log_goal(
+    rec: &rerun::RecordingStream,
+    goal: Vec2,
+    threshold: f64,
+    fixed: bool,
+) -> anyhow::Result<()> {
+    let point = rerun::Points2D::new([p(goal)])
+        .with_radii([0.2_f32])
+        .with_colors([rerun::Color::from_rgb(220, 30, 30)])
+        .with_labels(["goal"]);
+    let circle = rerun::LineStrips2D::new([circle(goal, threshold, 48)
+        .into_iter()
+        .map(p)
+        .collect::<Vec<_>>()])
+    .with_radii([0.02_f32])
+    .with_colors([rerun::Color::from_rgb(220, 30, 30)]);
+    if fixed {
+        rec.log_static("world/goal", &point)?;
+        rec.log_static("world/goal/threshold", &circle)?;
+    } else {
+        rec.log("world/goal", &point)?;
+        rec.log("world/goal/threshold", &circle)?;
+    }
+    Ok(())
+}
+
 impl Observer for Recorder {
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         let rec = &self.rec;
         rec.set_time_sequence("step", f.step as i64);
         rec.set_duration_secs("sim_time", f.time);
         let pos: Vec<[f32; 2]> = f.positions.iter().map(|v| p(*v)).collect();
+        // Colours and radii are static (logged once); a frame carries 8 bytes of position
+        // and 16 of velocity arrow per robot.
         rec.log(
             "world/robots",
-            &rerun::Points2D::new(pos.iter().copied())
-                .with_radii([self.radius])
-                .with_colors(self.colors.iter().copied()),
+            &rerun::Points2D::update_fields().with_positions(pos.iter().copied()),
         )?;
         rec.log(
             "world/velocities",
             // Arrows show the next half second of motion.
-            &rerun::Arrows2D::from_vectors(f.velocities.iter().map(|v| p(*v * 0.5)))
-                .with_origins(pos.iter().copied())
-                .with_radii([0.02_f32])
-                .with_colors(self.colors.iter().copied()),
+            &rerun::Arrows2D::update_fields()
+                .with_vectors(f.velocities.iter().map(|v| p(*v * 0.5)))
+                .with_origins(pos.iter().copied()),
         )?;
         if f.step.is_multiple_of(PATH_EVERY) {
             self.history.push(pos.clone());
@@ -300,22 +356,9 @@ impl Observer for Recorder {
                     .with_colors(self.colors.iter().copied()),
             )?;
         }
-        rec.log(
-            "world/goal",
-            &rerun::Points2D::new([p(f.goal)])
-                .with_radii([0.2_f32])
-                .with_colors([rerun::Color::from_rgb(220, 30, 30)])
-                .with_labels(["goal"]),
-        )?;
-        rec.log(
-            "world/goal/threshold",
-            &rerun::LineStrips2D::new([circle(f.goal, world.reach_threshold, 48)
-                .into_iter()
-                .map(p)
-                .collect::<Vec<_>>()])
-            .with_radii([0.02_f32])
-            .with_colors([rerun::Color::from_rgb(220, 30, 30)]),
-        )?;
+        if matches!(world.goal, Goal::Moving { .. }) {
+            log_goal(rec, f.goal, world.reach_threshold, false)?;
+        }
         // Contacts that began in this step, marked where they happened.
         let marks: Vec<[f32; 2]> = f
             .contacts

@@ -10,11 +10,62 @@ use crate::geom::{Shape, Vec2};
 /// A uniform grid over the robots' positions with cells one sensing distance wide: the
 /// robots within that distance of a point lie in its cell and the eight around it, so a
 /// query costs the same however large the team is at a fixed density.
+///
+/// The cells are a dense array over the team's bounding box when that box holds at most a
+/// few cells per robot (the usual case), and a hash map of the occupied cells otherwise (a
+/// team spread thinly over a large area).
 pub struct Grid {
     cell: f64,
-    /// Robot indices sorted by cell, and the cells' ranges in that order.
-    order: Vec<usize>,
-    cells: std::collections::HashMap<(i64, i64), (usize, usize)>,
+    /// Robot indices sorted by cell (then index).
+    order: Vec<u32>,
+    cells: Cells,
+}
+
+enum Cells {
+    /// Cell (cx, cy) is entry (cx - x0) + (cy - y0) w; `start[c]..start[c + 1]` its range
+    /// of `order`.
+    Dense {
+        x0: i64,
+        y0: i64,
+        w: i64,
+        h: i64,
+        start: Vec<u32>,
+    },
+    /// The occupied cells' ranges of `order`.
+    Hashed(std::collections::HashMap<(i64, i64), (u32, u32), FastHash>),
+}
+
+/// A multiply-xorshift hasher for cell keys (the default SipHash costs more than the
+/// lookups it serves; the keys are not attacker-controlled).
+#[derive(Default, Clone, Copy)]
+pub struct FastHash;
+
+impl std::hash::BuildHasher for FastHash {
+    type Hasher = FastHasher;
+    fn build_hasher(&self) -> FastHasher {
+        FastHasher(0)
+    }
+}
+
+/// See [`FastHash`].
+pub struct FastHasher(u64);
+
+impl std::hash::Hasher for FastHasher {
+    fn finish(&self) -> u64 {
+        let z = self.0.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        z ^ (z >> 29)
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(23) ^ x).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
 }
 
 impl Grid {
@@ -22,25 +73,95 @@ impl Grid {
     pub fn new(positions: &[Vec2], range: f64) -> Self {
         let cell = range.max(1e-9);
         let key = |p: &Vec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
-        let mut order: Vec<usize> = (0..positions.len()).collect();
-        order.sort_by_key(|&i| (key(&positions[i]), i));
-        let mut cells = std::collections::HashMap::new();
-        let mut start = 0;
-        while start < order.len() {
-            let k = key(&positions[order[start]]);
-            let mut end = start + 1;
-            while end < order.len() && key(&positions[order[end]]) == k {
-                end += 1;
-            }
-            cells.insert(k, (start, end));
-            start = end;
+        let keys: Vec<(i64, i64)> = positions.iter().map(key).collect();
+        let n = positions.len();
+        let (mut x0, mut y0, mut x1, mut y1) = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
+        for &(x, y) in &keys {
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x);
+            y1 = y1.max(y);
         }
-        Self { cell, order, cells }
+        let (w, h) = (
+            x1.saturating_sub(x0).saturating_add(1),
+            y1.saturating_sub(y0).saturating_add(1),
+        );
+        if n > 0 && w.checked_mul(h).is_some_and(|c| c <= 4 * n as i64 + 64) {
+            // Counting sort by cell: order within a cell stays ascending.
+            let index = |&(x, y): &(i64, i64)| ((x - x0) + (y - y0) * w) as usize;
+            let mut start = vec![0u32; (w * h) as usize + 1];
+            for k in &keys {
+                start[index(k) + 1] += 1;
+            }
+            for c in 1..start.len() {
+                start[c] += start[c - 1];
+            }
+            let mut fill = start.clone();
+            let mut order = vec![0u32; n];
+            for (i, k) in keys.iter().enumerate() {
+                let c = index(k);
+                order[fill[c] as usize] = i as u32;
+                fill[c] += 1;
+            }
+            return Self {
+                cell,
+                order,
+                cells: Cells::Dense {
+                    x0,
+                    y0,
+                    w,
+                    h,
+                    start,
+                },
+            };
+        }
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order.sort_unstable_by_key(|&i| (keys[i as usize], i));
+        let mut cells = std::collections::HashMap::with_hasher(FastHash);
+        let mut a = 0;
+        while a < n {
+            let k = keys[order[a] as usize];
+            let mut b = a + 1;
+            while b < n && keys[order[b] as usize] == k {
+                b += 1;
+            }
+            cells.insert(k, (a as u32, b as u32));
+            a = b;
+        }
+        Self {
+            cell,
+            order,
+            cells: Cells::Hashed(cells),
+        }
+    }
+
+    fn cell_range(&self, k: (i64, i64)) -> &[u32] {
+        let (a, b) = match &self.cells {
+            Cells::Dense {
+                x0,
+                y0,
+                w,
+                h,
+                start,
+            } => {
+                let (x, y) = (k.0 - x0, k.1 - y0);
+                if x < 0 || y < 0 || x >= *w || y >= *h {
+                    return &[];
+                }
+                let c = (x + y * w) as usize;
+                (start[c], start[c + 1])
+            }
+            Cells::Hashed(map) => match map.get(&k) {
+                Some(&r) => r,
+                None => return &[],
+            },
+        };
+        &self.order[a as usize..b as usize]
     }
 
     /// Indices of the robots other than `i` within `range` of robot `i`, ascending: the
     /// same list, in the same order, as the all-pairs scan.
-    pub fn neighbours(&self, positions: &[Vec2], i: usize, range: f64, out: &mut Vec<usize>) {
+    pub fn neighbours(&self, positions: &[Vec2], i: usize, range: f64, out: &mut Vec<u32>) {
         out.clear();
         let p = positions[i];
         let r2 = range * range;
@@ -48,38 +169,96 @@ impl Grid {
             (p.x / self.cell).floor() as i64,
             (p.y / self.cell).floor() as i64,
         );
-        for dx in -1..=1 {
-            for dy in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
                 let k = (cx.saturating_add(dx), cy.saturating_add(dy));
-                if let Some(&(a, b)) = self.cells.get(&k) {
-                    out.extend(
-                        self.order[a..b]
-                            .iter()
-                            .copied()
-                            .filter(|&j| j != i && (positions[j] - p).norm_squared() <= r2),
-                    );
-                }
+                out.extend(self.cell_range(k).iter().copied().filter(|&j| {
+                    j as usize != i && (positions[j as usize] - p).norm_squared() <= r2
+                }));
             }
         }
         out.sort_unstable();
     }
 }
 
-/// The observation of robot `i`, finding its neighbours through `grid`.
+/// Every robot's neighbours within a range, in compressed rows: computed once per frame and
+/// shared by the next step's sensing and this frame's connectivity graph.
+#[derive(Clone, Debug, Default)]
+pub struct Neighbours {
+    start: Vec<usize>,
+    list: Vec<u32>,
+}
+
+/// Team size from which the neighbour lists are built in parallel.
+const PARALLEL_NEIGHBOURS_FROM: usize = 2048;
+
+impl Neighbours {
+    /// The neighbours of every robot within `range`, through a [`Grid`].
+    pub fn new(positions: &[Vec2], range: f64) -> Self {
+        let grid = Grid::new(positions, range);
+        let n = positions.len();
+        let rows = |range_of_robots: std::ops::Range<usize>| {
+            let mut list = Vec::with_capacity(range_of_robots.len() * 9);
+            let mut lengths = Vec::with_capacity(range_of_robots.len());
+            let mut scratch = Vec::new();
+            for i in range_of_robots {
+                grid.neighbours(positions, i, range, &mut scratch);
+                list.extend_from_slice(&scratch);
+                lengths.push(scratch.len());
+            }
+            (list, lengths)
+        };
+        let parts: Vec<(Vec<u32>, Vec<usize>)> = if n >= PARALLEL_NEIGHBOURS_FROM {
+            use rayon::prelude::*;
+            let chunk = n.div_ceil(rayon::current_num_threads() * 4).max(256);
+            (0..n.div_ceil(chunk))
+                .into_par_iter()
+                .map(|c| rows(c * chunk..((c + 1) * chunk).min(n)))
+                .collect()
+        } else {
+            vec![rows(0..n)]
+        };
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0);
+        let mut list = Vec::with_capacity(parts.iter().map(|p| p.0.len()).sum());
+        for (l, lengths) in parts {
+            for len in lengths {
+                start.push(start.last().copied().unwrap_or(0) + len);
+            }
+            list.extend(l);
+        }
+        Self { start, list }
+    }
+
+    /// Robots indexed.
+    pub fn len(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// Whether no robot is indexed.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The neighbours of robot `i`, ascending.
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.list[self.start[i]..self.start[i + 1]]
+    }
+}
+
+/// The observation of robot `i`, whose neighbours are `neighbours`.
 pub fn observe(
     positions: &[Vec2],
-    grid: &Grid,
+    neighbours: &[u32],
     obstacles: &[Shape],
     i: usize,
     goal: Vec2,
     sensing_distance: f64,
-    scratch: &mut Vec<usize>,
 ) -> Observation {
     let p = positions[i];
-    grid.neighbours(positions, i, sensing_distance, scratch);
     Observation {
         position: p,
-        neighbours: scratch.iter().map(|&j| positions[j]).collect(),
+        neighbours: neighbours.iter().map(|&j| positions[j as usize]).collect(),
         obstacles: obstacles
             .iter()
             .filter(|o| o.signed_distance(p) <= sensing_distance)
@@ -111,7 +290,7 @@ mod tests {
     fn grid_neighbours_equal_the_all_pairs_answer() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for case in 0..40 {
-            let n = rng.random_range(1..400);
+            let n = rng.random_range(1..3000);
             let extent = rng.random_range(1.0..60.0);
             let range = rng.random_range(0.5..8.0);
             let positions: Vec<Vec2> = (0..n)
@@ -122,11 +301,17 @@ mod tests {
                     )
                 })
                 .collect();
-            let grid = Grid::new(&positions, range);
+            // Now and then a team spread so thinly that the grid hashes its cells.
+            let spread = case % 5 == 4;
+            let positions: Vec<Vec2> = if spread {
+                positions.iter().map(|p| p * 40.0).collect()
+            } else {
+                positions
+            };
+            let grid = Neighbours::new(&positions, range);
             let all = neighbour_lists(&positions, range);
-            let mut got = Vec::new();
             for (i, want) in all.iter().enumerate() {
-                grid.neighbours(&positions, i, range, &mut got);
+                let got: Vec<usize> = grid.of(i).iter().map(|&j| j as usize).collect();
                 assert_eq!(&got, want, "case {case}, robot {i}");
             }
         }

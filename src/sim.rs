@@ -79,6 +79,9 @@ pub struct Simulation {
     decisions: Vec<Decision>,
     contacts: ContactReport,
     metrics: Metrics,
+    meter: metrics::Meter,
+    /// Every robot's neighbours within sensing distance at the current positions.
+    neighbours: sensing::Neighbours,
 }
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
@@ -133,6 +136,8 @@ impl Simulation {
             decisions: Vec::new(),
             contacts: ContactReport::default(),
             metrics: Metrics::default(),
+            meter: metrics::Meter::new(),
+            neighbours: sensing::Neighbours::default(),
         };
         sim.metrics = sim.measure();
         sim
@@ -162,18 +167,26 @@ impl Simulation {
         self.world.goal.at(self.time())
     }
 
-    fn measure(&self) -> Metrics {
+    /// Indexes the current positions' neighbours and measures the frame.
+    fn measure(&mut self) -> Metrics {
+        self.neighbours =
+            sensing::Neighbours::new(&self.positions, self.world.game.sensing_distance);
         let (goal, goal_final) = self.goal_now();
-        metrics::measure(
+        self.meter.measure(
             &self.positions,
+            &self.neighbours,
             &self.velocities,
             self.world.team.radius,
             &self.world.obstacles,
             goal,
             goal_final,
             self.world.reach_threshold,
-            self.world.game.sensing_distance,
         )
+    }
+
+    /// Iterations the sparse eigensolver took for this frame's connectivity.
+    pub fn eigensolver_iterations(&self) -> u32 {
+        self.meter.last_eigensolver_iterations()
     }
 
     /// The current frame.
@@ -195,16 +208,14 @@ impl Simulation {
     pub fn step(&mut self) -> Result<(), SimError> {
         let (goal, _) = self.goal_now();
         let w = &self.world;
-        let grid = sensing::Grid::new(&self.positions, w.game.sensing_distance);
-        let decide = |scratch: &mut Vec<usize>, i: usize| {
+        let decide = |i: usize| {
             let mut obs = sensing::observe(
                 &self.positions,
-                &grid,
+                self.neighbours.of(i),
                 &w.obstacles,
                 i,
                 goal,
                 w.game.sensing_distance,
-                scratch,
             );
             if self.noise > 0.0 {
                 add_sensor_noise(
@@ -222,10 +233,9 @@ impl Simulation {
         // same for any number of threads).
         self.decisions = if n >= PARALLEL_GAMES_FROM {
             use rayon::prelude::*;
-            (0..n).into_par_iter().map_init(Vec::new, decide).collect()
+            (0..n).into_par_iter().map(decide).collect()
         } else {
-            let mut scratch = Vec::new();
-            (0..n).map(|i| decide(&mut scratch, i)).collect()
+            (0..n).map(decide).collect()
         };
         let targets: Vec<Vec2> = self.decisions.iter().map(|d| d.velocity).collect();
         if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {

@@ -231,3 +231,61 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
     out.sort();
     out
 }
+
+/// `gamenav bench` measures every size it is given, three variants each, and leaves no
+/// recording behind; `--world-text` prints a world that `check` accepts.
+#[test]
+fn bench_reports_every_size_and_cleans_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let scratch = dir.path().join("scratch");
+    let out = gamenav(
+        &[
+            "bench",
+            "--robots",
+            "20,120",
+            "--seconds",
+            "1",
+            "--repeats",
+            "1",
+            "--scratch",
+            scratch.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("| 20 ") || l.starts_with("| 120 "))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    for row in &rows {
+        // physics, full and recorded real-time factors, and bytes per robot per frame.
+        for col in [3, 4, 5, 9] {
+            let x: f64 = row[col].parse().unwrap_or_else(|_| panic!("{row:?}"));
+            assert!(x.is_finite() && x > 0.0, "{row:?}");
+        }
+        let ratio: f64 = row[7].parse().unwrap();
+        assert!(ratio.is_finite() && ratio > 0.0, "{row:?}");
+    }
+    assert_eq!(
+        std::fs::read_dir(&scratch).unwrap().count(),
+        0,
+        "recordings left behind"
+    );
+    let world = gamenav(&["bench", "--world-text", "300"], dir.path());
+    assert!(world.status.success());
+    std::fs::write(dir.path().join("swarm.ron"), &world.stdout).unwrap();
+    let check = gamenav(&["check", "swarm.ron"], dir.path());
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    assert!(String::from_utf8_lossy(&check.stdout).contains("300 robots"));
+}

@@ -63,8 +63,26 @@ impl Observer for Invariants {
                     f.step
                 );
             }
-            for (j, q) in f.positions.iter().enumerate().take(i) {
-                let overlap = 2.0 * r - (p - q).norm();
+        }
+        // Overlaps: all pairs for small teams; for swarms the pairs closer than a diameter
+        // through the sensing grid (itself tested against all pairs).
+        let close = if f.positions.len() <= 500 {
+            None
+        } else {
+            Some(gamenav::sensing::Neighbours::new(f.positions, 2.0 * r))
+        };
+        for (i, p) in f.positions.iter().enumerate() {
+            let candidates: Vec<usize> = match &close {
+                None => (0..i).collect(),
+                Some(c) => c
+                    .of(i)
+                    .iter()
+                    .map(|&j| j as usize)
+                    .filter(|&j| j < i)
+                    .collect(),
+            };
+            for j in candidates {
+                let overlap = 2.0 * r - (p - f.positions[j]).norm();
                 self.deepest_robot_overlap = self.deepest_robot_overlap.max(overlap);
                 anyhow::ensure!(
                     overlap <= OVERLAP_TOLERANCE,
