@@ -286,7 +286,7 @@ pub fn connectivity(positions: &[Vec2], range: f64) -> f64 {
 }
 
 /// Team sizes up to which lambda2 comes from the dense eigendecomposition; above, from the
-/// sparse solver. Measured (`cargo test --release metrics -- --ignored --nocapture`):
+/// sparse solver. Measured (`cargo test --release --lib lambda2_timing -- --nocapture`):
 /// the two cost the same near 60 robots on this machine.
 pub const DENSE_CONNECTIVITY_MAX: usize = 64;
 
@@ -651,11 +651,10 @@ mod tests {
         assert!(rel < COHESION_MAX_RELATIVE_ERROR, "line: {rel:e}");
     }
 
-    /// Timing of the dense and sparse solvers and of the sparse one warm-started on large
-    /// teams (`cargo test --release --lib lambda2_timing -- --ignored --nocapture`): where
-    /// the switch-over size comes from.
+    /// Timing of the dense and sparse solvers, and of the sparse one warm-started, where
+    /// the switch-over size comes from
+    /// (`cargo test --release --lib lambda2_timing -- --nocapture`); the answers agree.
     #[test]
-    #[ignore]
     fn lambda2_timing() {
         use rand::{Rng, SeedableRng};
         use std::time::Instant;
@@ -675,46 +674,33 @@ mod tests {
                 sparse * 1e3,
                 c.last_iterations
             );
-        }
-        for n in [1000, 10_000] {
-            let mut team = random_team(&mut rng, n, 1.5);
-            let mut c = Connectivity::default();
-            for frame in 0..6 {
-                let t = Instant::now();
-                let s = c.lambda2(&team, &Neighbours::new(&team, 2.3));
-                println!(
-                    "n {n} frame {frame}: {:.2} ms, {} iterations, lambda2 {s:.6e}",
-                    t.elapsed().as_secs_f64() * 1e3,
-                    c.last_iterations
-                );
-                for p in team.iter_mut() {
-                    *p += v2(
-                        0.1 + rng.random_range(-0.01..0.01),
-                        rng.random_range(-0.01..0.01),
-                    );
-                }
-            }
-            let mut co = Cohesion::default();
-            for frame in 0..3 {
-                let t = Instant::now();
-                let v = co.mean_pairwise_distance(&team);
-                println!(
-                    "n {n} cohesion frame {frame}: {:.2} ms ({v:.4})",
-                    t.elapsed().as_secs_f64() * 1e3
-                );
-                for p in team.iter_mut() {
-                    *p += v2(
-                        0.1 + rng.random_range(-0.01..0.01),
-                        rng.random_range(-0.01..0.01),
-                    );
-                }
-            }
-            let t = Instant::now();
-            let v = cohesion(&team);
-            println!(
-                "n {n} cohesion exact: {:.2} ms ({v:.4})",
-                t.elapsed().as_secs_f64() * 1e3
+            assert!(
+                d == 0.0 && s == 0.0 || (s - d).abs() < 1e-6 * d,
+                "n {n}: {s} vs {d}"
             );
+        }
+        let mut team = random_team(&mut rng, 1000, 1.5);
+        let mut c = Connectivity::default();
+        for frame in 0..4 {
+            let graph = Neighbours::new(&team, 2.3);
+            let t = Instant::now();
+            let warm = c.lambda2(&team, &graph);
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let cold = Connectivity::default().lambda2(&team, &graph);
+            println!(
+                "n 1000 frame {frame}: warm {ms:.2} ms, {} iterations, lambda2 {warm:.6e}",
+                c.last_iterations
+            );
+            assert!(
+                (warm - cold).abs() < 1e-6 * cold,
+                "frame {frame}: {warm} vs {cold}"
+            );
+            for p in team.iter_mut() {
+                *p += v2(
+                    0.1 + rng.random_range(-0.01..0.01),
+                    rng.random_range(-0.01..0.01),
+                );
+            }
         }
     }
 
