@@ -13,7 +13,7 @@ use std::time::Instant;
 use crate::controller::Method;
 use crate::geom::Vec2;
 use crate::physics::Physics;
-use crate::sim::{Observer, Simulation};
+use crate::sim::Observer;
 use crate::world::{self, World};
 
 /// Spacing of the swarm's grid: the paper worlds' R.
@@ -94,7 +94,7 @@ pub fn swarm_world(robots: usize) -> anyhow::Result<World> {
 /// One variant's medians at one team size.
 #[derive(Clone, Debug)]
 pub struct Measurement {
-    /// Median wall time of the stepping (and, with recording, the final flush), s.
+    /// Median wall time of a run (construction included; with recording, the final flush), s.
     pub wall: f64,
     /// Every repeat's wall time, s.
     pub walls: Vec<f64>,
@@ -168,15 +168,19 @@ pub fn peak_memory() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-/// Counts game iterations and eigensolver work of a full run.
+/// Counts game and eigensolver iterations of a full run.
 #[derive(Default)]
 struct Counter {
     iterations: u64,
     decisions: u64,
+    eigensolver: u64,
+    frames: u64,
 }
 
 impl Observer for Counter {
     fn on_frame(&mut self, _: &World, f: &crate::sim::Frame) -> anyhow::Result<()> {
+        self.frames += 1;
+        self.eigensolver += f.eigensolver_iterations as u64;
         self.decisions += f.decisions.len() as u64;
         self.iterations += f
             .decisions
@@ -187,7 +191,9 @@ impl Observer for Counter {
     }
 }
 
+/// Wall time of `steps` control steps of physics alone, bodies built included.
 fn physics_only(world: &World, steps: u64) -> anyhow::Result<f64> {
+    let start = Instant::now();
     let mut physics = Physics::new(world);
     let goal = world.goal.at(0.0).0;
     let targets: Vec<Vec2> = world
@@ -204,63 +210,31 @@ fn physics_only(world: &World, steps: u64) -> anyhow::Result<f64> {
         })
         .collect();
     physics.set_targets(&targets);
-    let start = Instant::now();
     for _ in 0..steps {
         physics.step_control()?;
     }
     Ok(start.elapsed().as_secs_f64())
 }
 
-struct FullRun {
-    wall: f64,
-    iterations: f64,
-    eigensolver: f64,
-}
-
+/// Wall time of a full run of `steps` control steps (as `gamenav run` does it, construction
+/// and, with a recording, the final flush included) and its counter.
 fn full(
     world: &World,
     method: Method,
     steps: u64,
     recording: Option<&Path>,
-) -> anyhow::Result<FullRun> {
-    let mut recorder = match recording {
-        Some(path) => Some(crate::record::Recorder::create(
-            path,
-            world,
-            crate::record::default_trail(world.robot_count()),
-        )?),
-        None => None,
-    };
-    let mut sim = Simulation::with(world.clone(), method, 0.0);
+) -> anyhow::Result<(f64, Counter)> {
     let mut counter = Counter::default();
-    let mut summary = crate::summary::Summary::default();
-    let mut eigensolver = 0u64;
     let start = Instant::now();
-    {
-        let mut observers: Vec<&mut dyn Observer> = vec![&mut summary, &mut counter];
-        if let Some(r) = recorder.as_mut() {
-            observers.push(r);
-        }
-        for o in observers.iter_mut() {
-            o.on_frame(sim.world(), &sim.frame())?;
-        }
-        for _ in 0..steps {
-            sim.step()?;
-            eigensolver += sim.eigensolver_iterations() as u64;
-            let frame = sim.frame();
-            for o in observers.iter_mut() {
-                o.on_frame(sim.world(), &frame)?;
-            }
-        }
-    }
-    if let Some(r) = recorder {
-        r.finish()?;
-    }
-    Ok(FullRun {
-        wall: start.elapsed().as_secs_f64(),
-        iterations: counter.iterations as f64 / counter.decisions.max(1) as f64,
-        eigensolver: eigensolver as f64 / steps.max(1) as f64,
-    })
+    crate::run_method(
+        world.clone(),
+        method,
+        0.0,
+        Some(steps),
+        recording,
+        &mut [&mut counter],
+    )?;
+    Ok((start.elapsed().as_secs_f64(), counter))
 }
 
 /// Benchmarks `robots` (each size in turn) for `seconds` simulated seconds with `method`,
@@ -288,14 +262,14 @@ pub fn run(
                 walls[0].push(physics_only(&world, steps)?);
                 peaks[0] = peaks[0].max(peak_memory());
                 reset_peak_memory();
-                let f = full(&world, method, steps, None)?;
-                walls[1].push(f.wall);
+                let (wall, c) = full(&world, method, steps, None)?;
+                walls[1].push(wall);
                 peaks[1] = peaks[1].max(peak_memory());
-                (iterations, eigensolver) = (f.iterations, f.eigensolver);
+                iterations = c.iterations as f64 / c.decisions.max(1) as f64;
+                eigensolver = c.eigensolver as f64 / c.frames.max(1) as f64;
                 let path: PathBuf = scratch.join(format!("bench_{n}_{}.rrd", method.name()));
                 reset_peak_memory();
-                let f = full(&world, method, steps, Some(&path))?;
-                walls[2].push(f.wall);
+                walls[2].push(full(&world, method, steps, Some(&path))?.0);
                 peaks[2] = peaks[2].max(peak_memory());
                 bytes = Some(std::fs::metadata(&path)?.len());
                 std::fs::remove_file(&path)?;

@@ -254,13 +254,22 @@ pub fn algebraic_connectivity_dense(positions: &[Vec2], range: f64) -> f64 {
     if positions.len() < 2 {
         return 0.0;
     }
-    let eig = nalgebra::SymmetricEigen::new(laplacian(positions, range));
-    let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
+    second_smallest_eigenvalue(laplacian(positions, range))
+}
+
+/// lambda2 of a dense Laplacian (at least 2 x 2), clamped at 0 against rounding.
+fn second_smallest_eigenvalue(l: nalgebra::DMatrix<f64>) -> f64 {
+    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(l)
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect();
     ev.sort_by(f64::total_cmp);
     ev[1].max(0.0)
 }
 
-fn dense_lambda2(graph: &Graph) -> f64 {
+/// lambda2 of the neighbour graph by the dense eigendecomposition.
+fn dense_lambda2(graph: &Neighbours) -> f64 {
     let n = graph.len();
     let mut l = nalgebra::DMatrix::zeros(n, n);
     for i in 0..n {
@@ -269,10 +278,7 @@ fn dense_lambda2(graph: &Graph) -> f64 {
             l[(i, j as usize)] = -1.0;
         }
     }
-    let eig = nalgebra::SymmetricEigen::new(l);
-    let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
-    ev.sort_by(f64::total_cmp);
-    ev[1].max(0.0)
+    second_smallest_eigenvalue(l)
 }
 
 /// Algebraic connectivity lambda2, by whichever solver suits the team size.
@@ -312,9 +318,7 @@ struct Connectivity {
     last_iterations: u32,
 }
 
-/// The sensing graph: the neighbour lists.
-type Graph = Neighbours;
-
+/// The neighbour lists as the sensing graph.
 impl Neighbours {
     fn degree(&self, i: usize) -> f64 {
         self.of(i).len() as f64
@@ -358,14 +362,14 @@ fn deflate(x: &mut [f64]) {
 }
 
 impl Connectivity {
-    fn percentage(&mut self, positions: &[Vec2], graph: &Graph) -> f64 {
+    fn percentage(&mut self, positions: &[Vec2], graph: &Neighbours) -> f64 {
         if positions.len() < 2 {
             return 0.0;
         }
         100.0 * self.lambda2(positions, graph) / positions.len() as f64
     }
 
-    fn lambda2(&mut self, positions: &[Vec2], graph: &Graph) -> f64 {
+    fn lambda2(&mut self, positions: &[Vec2], graph: &Neighbours) -> f64 {
         self.last_iterations = 0;
         let n = positions.len();
         if n < 2 {
@@ -402,13 +406,18 @@ fn long_axis_coordinate(positions: &[Vec2]) -> Vec<f64> {
     positions
         .iter()
         .enumerate()
-        .map(|(i, p)| (p - c).dot(&u) + 1e-3 * ((i as f64) * 0.618_033_988_75).fract())
+        .map(|(i, p)| (p - c).dot(&u) + 1e-3 * ripple(i))
         .collect()
+}
+
+/// A deterministic pseudo-random number in [0, 1) for robot `i`.
+fn ripple(i: usize) -> f64 {
+    ((i as f64) * 0.618_033_988_75).fract()
 }
 
 /// LOBPCG for the smallest eigenvalue of L on the complement of the constant vector, from
 /// (and into) `x`. Returns (lambda, iterations).
-fn lobpcg_lambda2(graph: &Graph, x: &mut Vec<f64>) -> (f64, u32) {
+fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>) -> (f64, u32) {
     let n = graph.len();
     let inv_degree: Vec<f64> = (0..n).map(|i| 1.0 / graph.degree(i).max(1.0)).collect();
     let normalise = |v: &mut [f64]| {
@@ -418,9 +427,7 @@ fn lobpcg_lambda2(graph: &Graph, x: &mut Vec<f64>) -> (f64, u32) {
     deflate(x);
     let norm = dot(x, x).sqrt();
     if norm == 0.0 || !norm.is_finite() {
-        *x = (0..n)
-            .map(|i| ((i as f64) * 0.618_033_988_75).fract())
-            .collect();
+        *x = (0..n).map(ripple).collect();
         deflate(x);
     }
     normalise(x);
@@ -522,8 +529,8 @@ fn lobpcg_lambda2(graph: &Graph, x: &mut Vec<f64>) -> (f64, u32) {
             lx[i] = c[0] * lx0[i] + lpv[i];
         }
         let norm = dot(x, x).sqrt();
-        x.iter_mut().for_each(|v| *v /= norm);
         lx.iter_mut().for_each(|v| *v /= norm);
+        normalise(x);
         p = Some((pv, lpv));
     }
     (theta, iterations)

@@ -33,6 +33,9 @@ pub struct Frame<'a> {
     pub metrics: Metrics,
     /// Contacts during this step's physics steps.
     pub contacts: &'a ContactReport,
+    /// Iterations the sparse eigensolver took for this frame's connectivity (0 when the
+    /// dense solver or the connected-components test answered).
+    pub eigensolver_iterations: u32,
 }
 
 /// Receives every frame of a run.
@@ -184,11 +187,6 @@ impl Simulation {
         )
     }
 
-    /// Iterations the sparse eigensolver took for this frame's connectivity.
-    pub fn eigensolver_iterations(&self) -> u32 {
-        self.meter.last_eigensolver_iterations()
-    }
-
     /// The current frame.
     pub fn frame(&self) -> Frame<'_> {
         Frame {
@@ -200,6 +198,7 @@ impl Simulation {
             goal: self.goal_now().0,
             metrics: self.metrics,
             contacts: &self.contacts,
+            eigensolver_iterations: self.meter.last_eigensolver_iterations(),
         }
     }
 
