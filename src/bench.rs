@@ -13,7 +13,7 @@ use std::time::Instant;
 use crate::controller::Method;
 use crate::geom::Vec2;
 use crate::physics::Physics;
-use crate::sim::Observer;
+use crate::sim::{Observer, Simulation};
 use crate::world::{self, World};
 
 /// Spacing of the swarm's grid: the paper worlds' R.
@@ -94,7 +94,7 @@ pub fn swarm_world(robots: usize) -> anyhow::Result<World> {
 /// One variant's medians at one team size.
 #[derive(Clone, Debug)]
 pub struct Measurement {
-    /// Median wall time of a run (construction included; with recording, the final flush), s.
+    /// Median wall time of the stepping (and, with recording, the final flush), s.
     pub wall: f64,
     /// Every repeat's wall time, s.
     pub walls: Vec<f64>,
@@ -191,9 +191,8 @@ impl Observer for Counter {
     }
 }
 
-/// Wall time of `steps` control steps of physics alone, bodies built included.
+/// Wall time of `steps` control steps of physics alone (the bodies built beforehand).
 fn physics_only(world: &World, steps: u64) -> anyhow::Result<f64> {
-    let start = Instant::now();
     let mut physics = Physics::new(world);
     let goal = world.goal.at(0.0).0;
     let targets: Vec<Vec2> = world
@@ -210,30 +209,43 @@ fn physics_only(world: &World, steps: u64) -> anyhow::Result<f64> {
         })
         .collect();
     physics.set_targets(&targets);
+    let start = Instant::now();
     for _ in 0..steps {
         physics.step_control()?;
     }
     Ok(start.elapsed().as_secs_f64())
 }
 
-/// Wall time of a full run of `steps` control steps (as `gamenav run` does it, construction
-/// and, with a recording, the final flush included) and its counter.
+/// Wall time of `steps` control steps of the full simulation (built beforehand; with a
+/// recording, the final flush included) and its counter.
 fn full(
     world: &World,
     method: Method,
     steps: u64,
     recording: Option<&Path>,
 ) -> anyhow::Result<(f64, Counter)> {
+    let mut recorder = match recording {
+        Some(path) => Some(crate::record::Recorder::create(
+            path,
+            world,
+            crate::record::default_trail(world.robot_count()),
+        )?),
+        None => None,
+    };
+    let mut sim = Simulation::with(world.clone(), method, 0.0);
     let mut counter = Counter::default();
+    let mut summary = crate::summary::Summary::default();
     let start = Instant::now();
-    crate::run_method(
-        world.clone(),
-        method,
-        0.0,
-        Some(steps),
-        recording,
-        &mut [&mut counter],
-    )?;
+    {
+        let mut observers: Vec<&mut dyn Observer> = vec![&mut summary, &mut counter];
+        if let Some(r) = recorder.as_mut() {
+            observers.push(r);
+        }
+        sim.run(steps, &mut observers)?;
+    }
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
     Ok((start.elapsed().as_secs_f64(), counter))
 }
 
