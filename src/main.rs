@@ -271,7 +271,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 );
             } else {
                 println!(
-                    "eval: wrote {}/runs.csv, curves.csv, summary.md, figures/",
+                    "eval: wrote {}/runs.csv, contacts.csv, curves.csv, summary.md, figures/",
                     out.display()
                 );
             }
@@ -312,7 +312,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
         Command::Merge { dirs, out } => {
             eval::merge(&dirs, &out)?;
             println!(
-                "merge: wrote {}/runs.csv, curves.csv, summary.md, figures/",
+                "merge: wrote {}/runs.csv, contacts.csv, curves.csv, summary.md, figures/",
                 out.display()
             );
             Ok(())

@@ -233,6 +233,67 @@ fn read_runs(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
         .collect()
 }
 
+/// Every contact a run counts in `runs.csv` is a row of `contacts.csv`, with the run's
+/// identity, a step inside the run and a real penetration; a world built to collide (tau
+/// below the robots' diameter, the square in the team's way) has some.
+#[test]
+fn contacts_csv_lists_every_counted_contact() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = dir.path().join("colliding.ron");
+    let text = SMALL
+        .replace("tau: 0.6", "tau: 0.3")
+        .replace("max_steps: 120)", "max_steps: 120, allow_collisions: true)")
+        .replace("Square(center: (6.0, 3.0)", "Square(center: (5.0, 0.0)");
+    std::fs::write(&w, text).unwrap();
+    let out = dir.path().join("e");
+    eval(&w, &out, &[]);
+    let rows = read_runs(&out.join("runs.csv"));
+    let contacts = std::fs::read_to_string(out.join("contacts.csv")).unwrap();
+    let mut lines = contacts.lines();
+    assert_eq!(lines.next(), Some(gamenav::eval::CONTACTS_HEADER));
+    let lines: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let mut total = 0;
+    for r in &rows {
+        let of_run: Vec<&Vec<&str>> = lines
+            .iter()
+            .filter(|l| {
+                l[0] == r["world"]
+                    && l[1] == r["instance"]
+                    && l[2] == r["method"]
+                    && l[3] == r["noise"]
+            })
+            .collect();
+        let rr: usize = r["contacts_robot_robot"].parse().unwrap();
+        let ro: usize = r["contacts_robot_obstacle"].parse().unwrap();
+        assert_eq!(
+            of_run.iter().filter(|l| l[5] == "robot-robot").count(),
+            rr,
+            "{r:?}"
+        );
+        assert_eq!(
+            of_run.iter().filter(|l| l[5] == "robot-obstacle").count(),
+            ro,
+            "{r:?}"
+        );
+        let steps: u64 = r["steps"].parse().unwrap();
+        for l in &of_run {
+            let step: u64 = l[4].parse().unwrap();
+            assert!((1..=steps).contains(&step), "{l:?}");
+            let (a, b): (usize, usize) = (l[6].parse().unwrap(), l[7].parse().unwrap());
+            assert!(
+                a < 5 && (l[5] == "robot-obstacle" || (b < 5 && a < b)),
+                "{l:?}"
+            );
+            let penetration: f64 = l[8].parse().unwrap();
+            assert!((0.0..0.5).contains(&penetration), "{l:?}");
+            assert!(l[9].parse::<f64>().unwrap().is_finite(), "{l:?}");
+        }
+        total += rr + ro;
+    }
+    assert_eq!(total, lines.len(), "rows outside any run");
+    assert!(total > 0, "a world built to collide registered no contact");
+}
+
 #[test]
 fn summary_agrees_with_a_recomputation_from_runs_csv() {
     let dir = tempfile::tempdir().unwrap();

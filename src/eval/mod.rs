@@ -1,5 +1,5 @@
 //! `gamenav eval`: every (world, method, noise, instance) run of an evaluation, in parallel,
-//! folded into `runs.csv`, `curves.csv`, `summary.md` and one figure per world.
+//! folded into `runs.csv`, `contacts.csv`, `curves.csv`, `summary.md` and one figure per world.
 //!
 //! Curves are accumulated as runs finish, in exact fixed-point sums (`curve_sums.csv`), so
 //! the result is the same for any number of jobs, and shards merge into exactly the files an
@@ -228,14 +228,37 @@ impl Sums {
 /// Curve sums per (world, config): one `[Sums; 4]` per step.
 pub type Curves = BTreeMap<(usize, usize), Vec<[Sums; 4]>>;
 
-/// Folds one run into its record and its per-step curve values.
+/// Header of `contacts.csv`: one row per contact that began. `a` is a robot; `b` the other
+/// robot (kind `robot-robot`) or the obstacle's index (kind `robot-obstacle`).
+pub const CONTACTS_HEADER: &str =
+    "world,instance,method,noise,step,kind,a,b,penetration,normal_speed";
+
+/// Folds one run into its record, its per-step curve values and its `contacts.csv` rows.
 struct RunObserver {
     row: RunObserverHandle,
     series: Vec<[f64; 4]>,
+    contacts: Vec<String>,
 }
 
 impl Observer for RunObserver {
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+        for e in &f.contacts.events {
+            let (kind, a, b) = match e.pair {
+                crate::physics::ContactPairId::Robots(i, j) => ("robot-robot", i, j),
+                crate::physics::ContactPairId::RobotObstacle(i, k) => ("robot-obstacle", i, k),
+            };
+            let r = &self.row.record;
+            self.contacts.push(format!(
+                "{},{},{},{},{},{kind},{a},{b},{},{}",
+                r.world,
+                r.instance,
+                r.method,
+                fmt_num(r.noise),
+                f.step,
+                fmt_num(e.penetration),
+                fmt_num(e.normal_speed)
+            ));
+        }
         let m = &f.metrics;
         self.series.push([
             m.cohesion,
@@ -276,22 +299,32 @@ impl Observer for RunObserverHandle {
     }
 }
 
-/// Runs one (world instance, method, noise) without recording: its `runs.csv` record and its
-/// curve values, one per frame.
-pub fn run_one(
-    world: &World,
-    instance: u64,
-    config: Config,
-) -> anyhow::Result<(RunRecord, Vec<[f64; 4]>)> {
+/// What one run of an evaluation yields.
+pub struct RunOutput {
+    /// Its `runs.csv` record.
+    pub record: RunRecord,
+    /// Its curve values, one per frame.
+    pub series: Vec<[f64; 4]>,
+    /// Its `contacts.csv` rows, in the order the contacts began.
+    pub contacts: Vec<String>,
+}
+
+/// Runs one (world instance, method, noise) without recording.
+pub fn run_one(world: &World, instance: u64, config: Config) -> anyhow::Result<RunOutput> {
     let w = world.instance(instance).map_err(anyhow::Error::msg)?;
     let mut obs = RunObserver {
         row: RunObserverHandle::new(&w, config.method, config.noise),
         series: Vec::with_capacity(w.max_steps as usize + 1),
+        contacts: Vec::new(),
     };
     let max = w.max_steps;
     let mut sim = Simulation::with(w, config.method, config.noise);
     sim.run(max, &mut [&mut obs])?;
-    Ok((obs.row.finish(), obs.series))
+    Ok(RunOutput {
+        record: obs.row.finish(),
+        series: obs.series,
+        contacts: obs.contacts,
+    })
 }
 
 /// Options of `gamenav eval`.
@@ -311,6 +344,8 @@ struct Results {
     max_steps: Vec<u64>,
     ideal: Vec<f64>,
     records: Vec<Option<RunRecord>>,
+    /// Each run's `contacts.csv` rows, in run-list order.
+    contacts: Vec<Vec<String>>,
     curves: Curves,
 }
 
@@ -343,6 +378,7 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
         max_steps: worlds.iter().map(|w| w.max_steps).collect(),
         ideal: worlds.iter().map(|w| w.game.ideal_distance).collect(),
         records: vec![None; total_runs],
+        contacts: vec![Vec::new(); total_runs],
         curves: Curves::new(),
     });
     let progress = Progress::new(keys.len() as u64, opts.progress_bar);
@@ -358,9 +394,9 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             let world = &worlds[key.world];
             let config = opts.plan.configs[key.config];
             match run_one(world, key.instance, config) {
-                Ok((record, series)) => {
+                Ok(run) => {
                     steps.fetch_add(
-                        record.steps * world.robot_count() as u64,
+                        run.record.steps * world.robot_count() as u64,
                         std::sync::atomic::Ordering::Relaxed,
                     );
                     let mut r = results.lock().expect("results lock");
@@ -369,8 +405,9 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
                         .curves
                         .entry((key.world, key.config))
                         .or_insert_with(|| vec![[Sums::default(); 4]; max + 1]);
-                    add_series(curve, &series);
-                    r.records[*index] = Some(record);
+                    add_series(curve, &run.series);
+                    r.records[*index] = Some(run.record);
+                    r.contacts[*index] = run.contacts;
                 }
                 Err(e) => {
                     let mut slot = first_error.lock().expect("error lock");
@@ -444,6 +481,14 @@ fn write_outputs(out: &Path, r: &Results, shard: Option<Shard>) -> anyhow::Resul
         csv.push('\n');
     }
     write_atomically(&out.join("runs.csv"), csv.as_bytes())?;
+    // contacts.csv, in run-list order.
+    let mut contacts = String::from(CONTACTS_HEADER);
+    contacts.push('\n');
+    for line in r.contacts.iter().flatten() {
+        contacts += line;
+        contacts.push('\n');
+    }
+    write_atomically(&out.join("contacts.csv"), contacts.as_bytes())?;
     // Exact sums, for merging.
     let mut sums = String::from("world,method,noise,step,metric,n,sum,sumsq\n");
     for ((w, c), curve) in &r.curves {
@@ -543,6 +588,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
             .position(|k| k.world == w && k.config == c && k.instance == instance)
     };
     let mut records: Vec<Option<RunRecord>> = vec![None; keys.len()];
+    let mut contacts: Vec<Vec<String>> = vec![Vec::new(); keys.len()];
     let mut curves = Curves::new();
     // The world parameters the outputs need, from the world files (as an evaluation does).
     let worlds = load_worlds(&plan)?;
@@ -558,6 +604,29 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
                 bail!("run {line:?} appears in more than one shard");
             }
             records[i] = Some(rec);
+        }
+        let text = std::fs::read_to_string(d.join("contacts.csv"))
+            .with_context(|| format!("cannot read {}", d.join("contacts.csv").display()))?;
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let run = |f: &[&str]| {
+                if f.len() != 10 {
+                    return None;
+                }
+                index_of(
+                    f[0],
+                    Method::parse(f[2])?,
+                    f[3].parse().ok()?,
+                    f[1].parse().ok()?,
+                )
+            };
+            let i = run(&f).with_context(|| {
+                format!(
+                    "{}: bad contacts row or one outside the plan: {line:?}",
+                    d.display()
+                )
+            })?;
+            contacts[i].push(line.to_owned());
         }
         let sums = std::fs::read_to_string(d.join("curve_sums.csv"))
             .with_context(|| format!("cannot read {}", d.join("curve_sums.csv").display()))?;
@@ -605,6 +674,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         max_steps: worlds.iter().map(|w| w.max_steps).collect(),
         ideal: worlds.iter().map(|w| w.game.ideal_distance).collect(),
         records,
+        contacts,
         curves,
     };
     write_outputs(out, &results, None)
