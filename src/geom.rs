@@ -108,6 +108,15 @@ impl Shape {
         }
     }
 
+    /// The same shape moved by `offset`.
+    pub fn translated(&self, offset: Vec2) -> Shape {
+        let mut s = self.clone();
+        match &mut s {
+            Shape::Disk { center, .. } | Shape::Rect { center, .. } => *center += offset,
+        }
+        s
+    }
+
     /// Radius of the smallest disk about the centre that holds the shape.
     pub fn bounding_radius(&self) -> f64 {
         match self {

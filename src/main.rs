@@ -67,7 +67,7 @@ enum Command {
         #[arg(long, value_name = "K")]
         instance: Option<u64>,
         /// Method to run instead of the world's own: game, game-no-cohesion,
-        /// game-no-obstacle, greedy, random.
+        /// game-no-obstacle, greedy, random, orca.
         #[arg(long, value_name = "M", value_parser = parse_method)]
         method: Option<Method>,
         /// Sensor noise: standard deviation of each sensed position, per axis, as a fraction
@@ -86,16 +86,16 @@ enum Command {
         csv: Option<PathBuf>,
     },
     /// Evaluate methods over randomised instances of worlds, in parallel, and write
-    /// runs.csv, curves.csv, summary.md and figures into DIR.
+    /// runs.csv, contacts.csv, curves.csv, summary.md and figures into DIR.
     ///
-    /// Without --methods and --noise it runs the paper's evaluation: the five methods
-    /// without noise and `game` with 10% noise. With either, it runs every method at every
-    /// noise level.
+    /// Without --methods and --noise it runs the paper's evaluation and ORCA: the paper's
+    /// five methods and `orca` without noise, and `game` with 10% noise. With either, it
+    /// runs every method at every noise level.
     Eval {
         /// World files [default: the three paper worlds].
         #[arg(long, num_args = 1.., value_name = "W")]
         worlds: Vec<PathBuf>,
-        /// Methods [default: the paper's five].
+        /// Methods [default: the paper's five and orca].
         #[arg(long, num_args = 1.., value_name = "M", value_parser = parse_method)]
         methods: Vec<Method>,
         /// Sensor-noise levels [default: 0, and 0.1 for game].

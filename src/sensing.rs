@@ -249,6 +249,7 @@ impl Neighbours {
 /// The observation of robot `i`, whose neighbours are `neighbours`.
 pub fn observe(
     positions: &[Vec2],
+    velocities: &[Vec2],
     neighbours: &[u32],
     obstacles: &[Shape],
     i: usize,
@@ -256,14 +257,17 @@ pub fn observe(
     sensing_distance: f64,
 ) -> Observation {
     let p = positions[i];
+    let sensed: Vec<&Shape> = obstacles
+        .iter()
+        .filter(|o| o.signed_distance(p) <= sensing_distance)
+        .collect();
     Observation {
         position: p,
+        velocity: velocities[i],
         neighbours: neighbours.iter().map(|&j| positions[j as usize]).collect(),
-        obstacles: obstacles
-            .iter()
-            .filter(|o| o.signed_distance(p) <= sensing_distance)
-            .map(|o| o.nearest_boundary_point(p))
-            .collect(),
+        neighbour_velocities: neighbours.iter().map(|&j| velocities[j as usize]).collect(),
+        obstacles: sensed.iter().map(|o| o.nearest_boundary_point(p)).collect(),
+        obstacle_shapes: sensed.into_iter().cloned().collect(),
         goal,
     }
 }

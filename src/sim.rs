@@ -98,14 +98,28 @@ fn step_rng(seed: u64, step: u64, robot: usize) -> ChaCha8Rng {
 }
 
 /// Perturbs every sensed position of `obs` by Gaussian noise whose standard deviation, per
-/// axis, is `noise` times the sensed distance.
+/// axis, is `noise` times the sensed distance; each sensed obstacle's shape moves with its
+/// point; each sensed neighbour velocity gets Gaussian noise of `noise` times its speed per
+/// axis (drawn after the positions, so the positions' draws do not depend on it).
 pub fn add_sensor_noise(obs: &mut Observation, noise: f64, rng: &mut ChaCha8Rng) {
     let p = obs.position;
-    for q in obs.neighbours.iter_mut().chain(obs.obstacles.iter_mut()) {
-        let sd = noise * (*q - p).norm();
+    let mut gaussian = |sd: f64| {
         let dx: f64 = StandardNormal.sample(rng);
         let dy: f64 = StandardNormal.sample(rng);
-        *q += Vec2::new(dx, dy) * sd;
+        Vec2::new(dx, dy) * sd
+    };
+    for q in obs.neighbours.iter_mut() {
+        *q += gaussian(noise * (*q - p).norm());
+    }
+    for (k, q) in obs.obstacles.iter_mut().enumerate() {
+        let e = gaussian(noise * (*q - p).norm());
+        *q += e;
+        if let Some(s) = obs.obstacle_shapes.get_mut(k) {
+            *s = s.translated(e);
+        }
+    }
+    for v in obs.neighbour_velocities.iter_mut() {
+        *v += gaussian(noise * v.norm());
     }
 }
 
@@ -210,6 +224,7 @@ impl Simulation {
         let decide = |i: usize| {
             let mut obs = sensing::observe(
                 &self.positions,
+                &self.velocities,
                 self.neighbours.of(i),
                 &w.obstacles,
                 i,

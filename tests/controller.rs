@@ -13,6 +13,7 @@ fn random_observation(rng: &mut ChaCha8Rng, neighbours: usize, obstacles: usize)
         neighbours: (0..neighbours).map(|_| pt(3.0)).collect(),
         obstacles: (0..obstacles).map(|_| pt(3.0)).collect(),
         goal: pt(20.0),
+        ..Default::default()
     }
 }
 
@@ -101,6 +102,7 @@ fn kinematic_steps(params: &GameParams, positions: &mut [Vec2], goal: Vec2, step
                         .collect(),
                     obstacles: vec![],
                     goal,
+                    ..Default::default()
                 };
                 game::solve(params, &obs, false).0
             })
@@ -146,6 +148,7 @@ fn nash_residual_falls_over_the_inner_iterations() {
         neighbours: vec![v2(1.4, 0.1), v2(-0.2, 1.45), v2(1.1, 1.2)],
         obstacles: vec![],
         goal: v2(0.5, 0.6),
+        ..Default::default()
     };
     let (_, d) = game::solve(&params, &obs, true);
     let t = &d.residual_trace;
@@ -212,6 +215,7 @@ fn escape_moves_away_from_a_robot_already_too_close() {
         neighbours: vec![v2(0.3, 0.0)],
         obstacles: vec![],
         goal: v2(10.0, 0.0),
+        ..Default::default()
     };
     let (x, d) = game::solve(&params, &obs, false);
     assert_eq!(d.fallback, Fallback::Escape);
@@ -235,6 +239,7 @@ fn degenerate_games_stay_finite() {
             neighbours: vec![v2(1.0, 1.0), v2(1.0, 1.0)],
             obstacles: vec![],
             goal: v2(5.0, 0.0),
+            ..Default::default()
         },
         // Exactly on the goal.
         Observation {
@@ -242,6 +247,7 @@ fn degenerate_games_stay_finite() {
             neighbours: vec![],
             obstacles: vec![],
             goal: v2(2.0, 3.0),
+            ..Default::default()
         },
         // No neighbours, no obstacles.
         Observation {
@@ -255,6 +261,7 @@ fn degenerate_games_stay_finite() {
             neighbours: vec![],
             obstacles: vec![v2(0.0, 0.0)],
             goal: v2(0.0, 0.0),
+            ..Default::default()
         },
     ];
     for obs in &cases {
@@ -267,4 +274,96 @@ fn degenerate_games_stay_finite() {
         assert!(d.diagnostics.nash_residual.is_finite());
         assert!(d.velocity.norm() <= 1.0 + 1e-12);
     }
+}
+
+/// ORCA with two robots head-on, each heading for the other's start (kinematic: the
+/// velocity targets are integrated exactly): both arrive and they never come closer than
+/// the game's collision distance minus what one control step of f32 rounding allows.
+#[test]
+fn orca_head_on_both_arrive_without_contact() {
+    use gamenav::controller::orca::Orca;
+    let params = GameParams::default();
+    let orca = Orca::new(&params, 0.1, 1.0);
+    let mut p = [v2(-5.0, 0.0), v2(5.0, 0.0)];
+    let mut v = [Vec2::zeros(); 2];
+    let goals = [v2(5.0, 0.0), v2(-5.0, 0.0)];
+    let mut closest = f64::INFINITY;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    for _ in 0..300 {
+        let d: Vec<_> = (0..2)
+            .map(|i| {
+                let j = 1 - i;
+                let obs = Observation {
+                    position: p[i],
+                    velocity: v[i],
+                    neighbours: vec![p[j]],
+                    neighbour_velocities: vec![v[j]],
+                    goal: goals[i],
+                    ..Default::default()
+                };
+                orca.decide(&obs, &mut rng)
+            })
+            .collect();
+        for i in 0..2 {
+            assert!(d[i].velocity.norm() <= 1.0 + 1e-9, "speed limit");
+            v[i] = d[i].velocity;
+            p[i] += v[i] * 0.1;
+        }
+        closest = closest.min((p[0] - p[1]).norm());
+    }
+    for i in 0..2 {
+        assert!((p[i] - goals[i]).norm() < 0.05, "robot {i} at {:?}", p[i]);
+    }
+    assert!(closest >= params.tau - 0.01, "closest approach {closest}");
+    // Head-on, they must have swerved: the straight line would have met at 0.
+    assert!(closest < 2.0, "they never met: {closest}");
+}
+
+/// ORCA keeps the obstacle's polygon at its margin, and sensor noise moves its answer.
+#[test]
+fn orca_goes_around_an_obstacle_and_hears_the_noise() {
+    use gamenav::controller::orca::Orca;
+    use gamenav::geom::Shape;
+    let params = GameParams::default();
+    let orca = Orca::new(&params, 0.1, 1.0);
+    let rock = Shape::Disk {
+        center: v2(0.0, 0.0),
+        radius: 0.5,
+    };
+    let mut p = v2(-4.0, 0.05);
+    let mut v = Vec2::zeros();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut closest = f64::INFINITY;
+    for _ in 0..200 {
+        let obs = Observation {
+            position: p,
+            velocity: v,
+            obstacles: vec![rock.nearest_boundary_point(p)],
+            obstacle_shapes: vec![rock.clone()],
+            goal: v2(4.0, 0.0),
+            ..Default::default()
+        };
+        v = orca.decide(&obs, &mut rng).velocity;
+        p += v * 0.1;
+        closest = closest.min(rock.signed_distance(p));
+    }
+    assert!((p - v2(4.0, 0.0)).norm() < 0.05, "at {p:?}");
+    assert!(
+        closest > 0.25,
+        "came within {closest} m of the obstacle's surface"
+    );
+    let obs = Observation {
+        position: v2(-1.0, 0.0),
+        velocity: v2(1.0, 0.0),
+        neighbours: vec![v2(0.0, 0.1)],
+        neighbour_velocities: vec![v2(-1.0, 0.0)],
+        goal: v2(4.0, 0.0),
+        ..Default::default()
+    };
+    let clean = orca.decide(&obs, &mut rng).velocity;
+    let mut noisy_obs = obs.clone();
+    gamenav::sim::add_sensor_noise(&mut noisy_obs, 0.1, &mut ChaCha8Rng::seed_from_u64(4));
+    assert_ne!(noisy_obs.neighbour_velocities, obs.neighbour_velocities);
+    let noisy = orca.decide(&noisy_obs, &mut rng).velocity;
+    assert!((noisy - clean).norm() > 1e-6, "noise changed nothing");
 }

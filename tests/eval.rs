@@ -361,6 +361,7 @@ fn greedy_first_move_points_at_the_goal() {
         neighbours: vec![v2(-1.0, 2.0), v2(1.0, 0.0)],
         obstacles: vec![v2(0.0, 5.0)],
         goal: v2(8.0, -3.0),
+        ..Default::default()
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let d = c.decide(&obs, &mut rng);
@@ -404,6 +405,7 @@ fn no_cohesion_ignores_the_neighbours_spacing() {
         neighbours: vec![v2(0.0, d), v2(-d, -d)],
         obstacles: vec![],
         goal: v2(0.5, 0.2),
+        ..Default::default()
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let no = Method::GameNoCohesion.controller(&params, 0.1, 1.0);
@@ -437,6 +439,7 @@ fn sensor_noise_is_reproducible_and_scales_with_distance() {
         neighbours: vec![v2(0.5, 0.0), v2(3.0, 0.0)],
         obstacles: vec![v2(0.0, 2.0)],
         goal: v2(5.0, 0.0),
+        ..Default::default()
     };
     let noisy = |seed| {
         let mut o = base.clone();

@@ -92,3 +92,25 @@ fn runs_are_deterministic() {
     .unwrap();
     assert_eq!(a.positions.unwrap(), b.positions.unwrap());
 }
+
+/// ORCA in physics: the paper worlds as written, goals reached, invariants held every
+/// frame, and no contact at all (measured: none).
+#[test]
+fn orca_reaches_the_paper_worlds_goals_without_contact() {
+    for name in ["obstacle_field", "area_obstacles", "dynamic_goal"] {
+        let path = root().join("worlds").join(format!("{name}.ron"));
+        let world = gamenav::world::load(&path).expect("loads");
+        let mut inv = Invariants::default();
+        let s = gamenav::run_method(
+            world,
+            gamenav::controller::Method::Orca,
+            0.0,
+            None,
+            None,
+            &mut [&mut inv],
+        )
+        .expect("runs");
+        assert!(s.reached_step.is_some(), "{name}: goal not reached:\n{s}");
+        assert_eq!(s.contacts_started, 0, "{name}: contacts:\n{s}");
+    }
+}

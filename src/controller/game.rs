@@ -643,6 +643,7 @@ mod tests {
             neighbours: vec![v2(1.0, 0.2), v2(-0.5, 1.1)],
             obstacles: vec![v2(2.0, -1.0)],
             goal: v2(10.0, 3.0),
+            ..Default::default()
         };
         let g = Game::new(&params, &obs);
         let x = g.p.clone();

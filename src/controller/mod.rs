@@ -5,6 +5,7 @@
 
 pub mod baselines;
 pub mod game;
+pub mod orca;
 
 use crate::geom::Vec2;
 
@@ -13,10 +14,18 @@ use crate::geom::Vec2;
 pub struct Observation {
     /// Own position, m.
     pub position: Vec2,
+    /// Own velocity, m/s.
+    pub velocity: Vec2,
     /// Sensed positions of the neighbours within sensing distance.
     pub neighbours: Vec<Vec2>,
+    /// Sensed velocities of the same neighbours, in the same order (used by ORCA; the game
+    /// estimates strategies from positions alone).
+    pub neighbour_velocities: Vec<Vec2>,
     /// Sensed obstacle points within sensing distance: each obstacle's nearest boundary point.
     pub obstacles: Vec<Vec2>,
+    /// The same obstacles' shapes, in the same order, moved by the same sensing error as
+    /// their points (used by ORCA, which avoids polygons).
+    pub obstacle_shapes: Vec<crate::geom::Shape>,
     /// The team's goal (known to every robot).
     pub goal: Vec2,
 }
@@ -91,16 +100,20 @@ pub enum Method {
     Greedy,
     /// A random direction each step, within the game's collision-free strategy set.
     Random,
+    /// ORCA (van den Berg et al. 2011) through dodgy_2d: the standard communication-free
+    /// collision avoidance, heading for the goal at full speed.
+    Orca,
 }
 
 impl Method {
     /// Every method, in the order tables list them.
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 6] = [
         Method::Game,
         Method::GameNoCohesion,
         Method::GameNoObstacle,
         Method::Greedy,
         Method::Random,
+        Method::Orca,
     ];
 
     /// The method's name in world files, on the command line and in outputs.
@@ -111,6 +124,7 @@ impl Method {
             Method::GameNoObstacle => "game-no-obstacle",
             Method::Greedy => "greedy",
             Method::Random => "random",
+            Method::Orca => "orca",
         }
     }
 
@@ -153,6 +167,7 @@ impl Method {
                 control_period,
                 max_speed,
             }),
+            Method::Orca => Box::new(orca::Orca::new(params, control_period, max_speed)),
         }
     }
 }

@@ -24,7 +24,7 @@ fn register_font() {
 }
 
 /// The paper's colours: full approach black, beta2 = 0 green, beta3 = 0 red, noise blue,
-/// random black (dashed), greedy purple (dashed).
+/// random black (dashed), greedy purple (dashed); ORCA (not in the paper) orange.
 fn style(c: &Config) -> (RGBColor, bool) {
     match (c.method, c.noise > 0.0) {
         (Method::Game, false) => (BLACK, false),
@@ -33,6 +33,7 @@ fn style(c: &Config) -> (RGBColor, bool) {
         (Method::GameNoObstacle, _) => (RGBColor(220, 30, 30), true),
         (Method::Random, _) => (RGBColor(90, 90, 90), true),
         (Method::Greedy, _) => (RGBColor(110, 0, 180), true),
+        (Method::Orca, _) => (RGBColor(240, 140, 0), false),
     }
 }
 

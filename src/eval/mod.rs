@@ -39,7 +39,8 @@ impl Config {
     }
 }
 
-/// The paper's evaluation: the five methods without noise, and the game with 10% noise.
+/// The default evaluation: the paper's five methods and ORCA without noise, and the game
+/// with 10% noise (the paper's evaluation plus ORCA).
 pub fn paper_configs() -> Vec<Config> {
     let mut c: Vec<Config> = Method::ALL
         .iter()

@@ -1,0 +1,136 @@
+//! ORCA (optimal reciprocal collision avoidance, van den Berg, Guy, Lin, Manocha 2011), the
+//! field's standard communication-free baseline, through the dodgy_2d crate's per-agent
+//! `compute_avoiding_velocity` (not its `Simulator`).
+//!
+//! Each robot is an ORCA agent of radius tau / 2 (the game's collision distance, so both
+//! methods keep the same margin around the robots' bodies) heading for the goal at full
+//! speed; its neighbours are the robots it senses, with their sensed positions and
+//! velocities; its obstacles are the sensed obstacles' outlines as counter-clockwise polygons
+//! (a point obstacle as the octagon around its disk). The velocity ORCA returns is the
+//! velocity target.
+
+use std::borrow::Cow;
+
+use dodgy_2d::{Agent, AvoidanceOptions, Obstacle};
+
+use super::game::GameParams;
+use super::{Controller, Decision, GameDiagnostics, Observation};
+use crate::geom::{Shape, Vec2};
+
+/// How far ahead ORCA avoids other robots, s.
+pub const TIME_HORIZON: f64 = 2.0;
+
+/// How far ahead ORCA avoids obstacles, s.
+pub const OBSTACLE_TIME_HORIZON: f64 = 1.0;
+
+/// Largest random perturbation of the preferred velocity, m/s.
+pub const PERTURBATION: f64 = 1e-4;
+
+/// Sides of the polygon that stands for a point obstacle's disk.
+pub const POINT_POLYGON_SIDES: usize = 8;
+
+/// The ORCA controller of one robot.
+#[derive(Clone, Debug)]
+pub struct Orca {
+    /// Agent radius, m: tau / 2.
+    pub radius: f64,
+    pub max_speed: f64,
+    pub control_period: f64,
+}
+
+impl Orca {
+    /// ORCA with the game's collision distance and the team's speed limit.
+    pub fn new(params: &GameParams, control_period: f64, max_speed: f64) -> Self {
+        Self {
+            radius: params.tau / 2.0,
+            max_speed,
+            control_period,
+        }
+    }
+}
+
+fn g(v: Vec2) -> dodgy_2d::Vec2 {
+    dodgy_2d::Vec2::new(v.x as f32, v.y as f32)
+}
+
+/// A shape as a closed counter-clockwise polygon that contains it.
+fn polygon(shape: &Shape) -> Obstacle {
+    let mut vertices: Vec<dodgy_2d::Vec2> = match shape {
+        Shape::Disk { center, radius } => {
+            // The circumscribed polygon: its edges touch the disk.
+            let r = radius / (std::f64::consts::PI / POINT_POLYGON_SIDES as f64).cos();
+            crate::geom::circle(*center, r, POINT_POLYGON_SIDES)
+                .into_iter()
+                .map(g)
+                .collect()
+        }
+        Shape::Rect { .. } => shape.outline(4).into_iter().map(g).collect(),
+    };
+    // The outlines repeat their first point at the end; dodgy closes the loop itself.
+    vertices.pop();
+    Obstacle::Closed { vertices }
+}
+
+impl Controller for Orca {
+    fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision {
+        let agent = |position: Vec2, velocity: Vec2| Agent {
+            position: g(position),
+            velocity: g(velocity),
+            radius: self.radius as f32,
+            avoidance_responsibility: 1.0,
+        };
+        let me = agent(obs.position, obs.velocity);
+        let neighbours: Vec<Cow<'_, Agent>> = obs
+            .neighbours
+            .iter()
+            .zip(&obs.neighbour_velocities)
+            .map(|(p, v)| Cow::Owned(agent(*p, *v)))
+            .collect();
+        let obstacles: Vec<Cow<'_, Obstacle>> = obs
+            .obstacle_shapes
+            .iter()
+            .map(|s| Cow::Owned(polygon(s)))
+            .collect();
+        let to_goal = obs.goal - obs.position;
+        // Full speed at the goal; slower in the last step, so as to stop on it.
+        let mut preferred =
+            to_goal * (self.max_speed / to_goal.norm().max(1e-12)).min(1.0 / self.control_period);
+        // As RVO2's examples do, a tiny random perturbation (at most PERTURBATION m/s, from
+        // the robot's own stream) breaks perfect symmetries, in which ORCA deadlocks.
+        let angle = rand::Rng::random_range(rng, 0.0..std::f64::consts::TAU);
+        let size = rand::Rng::random_range(rng, 0.0..PERTURBATION);
+        preferred += Vec2::new(angle.cos(), angle.sin()) * size;
+        let v = me.compute_avoiding_velocity(
+            &neighbours,
+            &obstacles,
+            g(preferred),
+            self.max_speed as f32,
+            self.control_period as f32,
+            &AvoidanceOptions {
+                obstacle_margin: self.radius as f32,
+                time_horizon: TIME_HORIZON as f32,
+                obstacle_time_horizon: OBSTACLE_TIME_HORIZON as f32,
+            },
+        );
+        let mut velocity = Vec2::new(v.x as f64, v.y as f64);
+        // f32 rounding may put |v| a hair above the limit; and never hand on a NaN.
+        if !crate::geom::finite(velocity) {
+            velocity = Vec2::zeros();
+        }
+        let speed = velocity.norm();
+        if speed > self.max_speed {
+            velocity *= self.max_speed / speed;
+        }
+        Decision {
+            strategy: obs.position + velocity * self.control_period,
+            velocity,
+            diagnostics: GameDiagnostics {
+                players: 1 + obs.neighbours.len() as u32,
+                obstacles: obs.obstacles.len() as u32,
+                converged: true,
+                stable: true,
+                ..GameDiagnostics::default()
+            },
+        }
+    }
+}
