@@ -11,6 +11,7 @@ pub mod controller;
 pub mod eval;
 pub mod geom;
 pub mod metrics;
+pub mod navigation;
 pub mod physics;
 pub mod record;
 pub mod sensing;

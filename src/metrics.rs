@@ -16,11 +16,13 @@ pub struct Metrics {
     pub nearest_obstacle_mean: f64,
     /// The smallest such distance over the robots, m.
     pub nearest_obstacle_min: f64,
-    /// Distance from the team's centroid to the goal, m.
+    /// Distance from the team's centroid to the goal, m; with per-robot goals, the mean
+    /// over robots of the distance to their own goals.
     pub distance_to_goal: f64,
     /// Mean robot speed, m/s.
     pub mean_speed: f64,
-    /// distance_to_goal < T (and a moving goal has arrived).
+    /// The team goal's centroid distance below T (and a moving goal arrived); with per-robot
+    /// goals, every robot within T of its own.
     pub reached: bool,
 }
 
@@ -50,11 +52,27 @@ impl Meter {
         robot_radius: f64,
         obstacles: &[Shape],
         goal: Vec2,
+        robot_goals: Option<&[Vec2]>,
         goal_final: bool,
         reach_threshold: f64,
     ) -> Metrics {
-        let c = centroid(positions);
-        let distance_to_goal = (c - goal).norm();
+        let (distance_to_goal, reached) = match robot_goals {
+            None => {
+                let d = (centroid(positions) - goal).norm();
+                (d, d < reach_threshold)
+            }
+            Some(goals) => {
+                let d: Vec<f64> = positions
+                    .iter()
+                    .zip(goals)
+                    .map(|(p, g)| (p - g).norm())
+                    .collect();
+                (
+                    d.iter().sum::<f64>() / d.len().max(1) as f64,
+                    d.iter().all(|&x| x < reach_threshold),
+                )
+            }
+        };
         let (nearest_obstacle_mean, nearest_obstacle_min) =
             nearest_obstacle(positions, robot_radius, obstacles);
         let (cohesion, connectivity) = {
@@ -85,7 +103,7 @@ impl Meter {
             } else {
                 velocities.iter().map(|v| v.norm()).sum::<f64>() / velocities.len() as f64
             },
-            reached: goal_final && distance_to_goal < reach_threshold,
+            reached: goal_final && reached,
         }
     }
 

@@ -212,6 +212,26 @@ impl Recorder {
             // A fixed goal is logged once, not every frame.
             log_goal(rec, *g, world.reach_threshold, true)?;
         }
+        if let Some(goals) = world.goal.per_robot() {
+            // Each robot's goal, in the robot's colour, with its reach circle.
+            rec.log_static(
+                "world/goals",
+                &rerun::Points2D::new(goals.iter().map(|g| p(*g)))
+                    .with_radii([0.12_f32])
+                    .with_colors(self.colors.iter().copied()),
+            )?;
+            rec.log_static(
+                "world/goals/threshold",
+                &rerun::LineStrips2D::new(goals.iter().map(|g| {
+                    circle(*g, world.reach_threshold, 24)
+                        .into_iter()
+                        .map(p)
+                        .collect::<Vec<_>>()
+                }))
+                .with_radii([0.01_f32])
+                .with_colors(self.colors.iter().copied()),
+            )?;
+        }
         if let Goal::Moving { waypoints, .. } = &world.goal {
             rec.log_static(
                 "world/waypoints",
@@ -453,7 +473,10 @@ pub fn extent(world: &World) -> (Vec2, Vec2) {
     }
     match &world.goal {
         Goal::Fixed(g) => add(*g, world.reach_threshold),
-        Goal::Moving { waypoints, .. } => {
+        Goal::Moving { waypoints, .. }
+        | Goal::PerRobot {
+            goals: waypoints, ..
+        } => {
             for w in waypoints {
                 add(*w, world.reach_threshold);
             }

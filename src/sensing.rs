@@ -246,7 +246,9 @@ impl Neighbours {
     }
 }
 
-/// The observation of robot `i`, whose neighbours are `neighbours`.
+/// The observation of robot `i`, whose neighbours are `neighbours`; its goal is `goal`, or
+/// with per-robot goals `robot_goals[i]` (and its neighbours' goals are passed on).
+#[allow(clippy::too_many_arguments)]
 pub fn observe(
     positions: &[Vec2],
     velocities: &[Vec2],
@@ -254,6 +256,7 @@ pub fn observe(
     obstacles: &[Shape],
     i: usize,
     goal: Vec2,
+    robot_goals: Option<&[Vec2]>,
     sensing_distance: f64,
 ) -> Observation {
     let p = positions[i];
@@ -268,7 +271,10 @@ pub fn observe(
         neighbour_velocities: neighbours.iter().map(|&j| velocities[j as usize]).collect(),
         obstacles: sensed.iter().map(|o| o.nearest_boundary_point(p)).collect(),
         obstacle_shapes: sensed.into_iter().cloned().collect(),
-        goal,
+        goal: robot_goals.map_or(goal, |g| g[i]),
+        neighbour_goals: robot_goals.map_or_else(Vec::new, |g| {
+            neighbours.iter().map(|&j| g[j as usize]).collect()
+        }),
     }
 }
 

@@ -36,6 +36,8 @@ pub struct Frame<'a> {
     /// Iterations the sparse eigensolver took for this frame's connectivity (0 when the
     /// dense solver or the connected-components test answered).
     pub eigensolver_iterations: u32,
+    /// Every robot's neighbours within sensing distance at this frame's positions.
+    pub neighbours: &'a sensing::Neighbours,
 }
 
 /// Receives every frame of a run.
@@ -196,6 +198,7 @@ impl Simulation {
             self.world.team.radius,
             &self.world.obstacles,
             goal,
+            self.world.goal.per_robot(),
             goal_final,
             self.world.reach_threshold,
         )
@@ -213,6 +216,7 @@ impl Simulation {
             metrics: self.metrics,
             contacts: &self.contacts,
             eigensolver_iterations: self.meter.last_eigensolver_iterations(),
+            neighbours: &self.neighbours,
         }
     }
 
@@ -229,6 +233,7 @@ impl Simulation {
                 &w.obstacles,
                 i,
                 goal,
+                w.goal.per_robot(),
                 w.game.sensing_distance,
             );
             if self.noise > 0.0 {

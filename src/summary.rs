@@ -61,9 +61,18 @@ pub struct Summary {
     pub stopped: Option<(String, u8)>,
     /// The first contact that began: step, pair, penetration (m), normal speed (m/s).
     pub first_contact: Option<(u64, crate::physics::ContactPairId, f64, f64)>,
+    /// The standard navigation metrics.
+    pub nav: crate::navigation::NavStats,
+    /// The world's step limit.
+    pub max_steps: u64,
 }
 
 impl Summary {
+    /// Whether the run ran to its step limit without reaching the goal.
+    pub fn timeout(&self) -> bool {
+        self.reached_step.is_none() && self.steps >= self.max_steps && self.stopped.is_none()
+    }
+
     /// Mean Algorithm 1 iterations per game.
     pub fn iterations_mean(&self) -> f64 {
         if self.games == 0 {
@@ -76,7 +85,9 @@ impl Summary {
 
 impl Observer for Summary {
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+        self.nav.observe(world, f);
         if f.step == 0 {
+            self.max_steps = world.max_steps;
             self.world = world.name.clone();
             self.robots = f.positions.len();
             self.initial = f.metrics;
@@ -161,7 +172,35 @@ impl fmt::Display for Summary {
         }
         match self.reached_step {
             Some(s) => writeln!(f, "goal             reached at step {s}")?,
+            None if self.timeout() => writeln!(f, "goal             not reached (timeout)")?,
             None => writeln!(f, "goal             not reached")?,
+        }
+        let nav = &self.nav;
+        writeln!(
+            f,
+            "navigation       {}/{} robots arrived, makespan {}, mean time to goal {}, path-length ratio {:.3}, min separation (m) {}",
+            nav.arrived(),
+            self.robots,
+            nav.makespan().map_or("-".into(), |s| format!("step {s}")),
+            nav.mean_time_to_goal()
+                .map_or("-".into(), |t| format!("{t:.1} s")),
+            nav.path_length_ratio(),
+            if nav.min_separation.is_finite() {
+                format!("{:.3}", nav.min_separation)
+            } else {
+                "- (no two robots ever within sensing distance)".into()
+            }
+        )?;
+        match &nav.deadlock {
+            Some(d) => writeln!(
+                f,
+                "deadlock         at step {}: robots {:?} moved less than {} m in {} steps away from their goals",
+                d.step,
+                d.robots,
+                crate::navigation::DEADLOCK_DISPLACEMENT,
+                crate::navigation::DEADLOCK_WINDOW
+            )?,
+            None => writeln!(f, "deadlock         none")?,
         }
         let m = &self.last;
         let a = &self.means;

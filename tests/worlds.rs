@@ -114,3 +114,115 @@ fn orca_reaches_the_paper_worlds_goals_without_contact() {
         assert_eq!(s.contacts_started, 0, "{name}: contacts:\n{s}");
     }
 }
+
+fn world_text(name: &str) -> String {
+    std::fs::read_to_string(root().join("worlds").join(format!("{name}.ron"))).unwrap()
+}
+
+fn parse(text: &str) -> gamenav::world::World {
+    gamenav::world::parse(text, std::path::Path::new("test.ron")).expect("parses")
+}
+
+/// `circle` with 8 robots: with ORCA every robot reaches its own antipode, invariants held
+/// at every frame; the game's result is reported (it deadlocks: see the README).
+#[test]
+fn circle_of_eight_every_robot_arrives_with_orca() {
+    let text = world_text("circle").replace("count: 16", "count: 8");
+    for method in [
+        gamenav::controller::Method::Orca,
+        gamenav::controller::Method::Game,
+    ] {
+        let world = parse(&text);
+        assert_eq!(world.robot_count(), 8);
+        let mut inv = Invariants::default();
+        let s = gamenav::run_method(world, method, 0.0, None, None, &mut [&mut inv]).unwrap();
+        eprintln!("circle of 8, {method}:\n{s}");
+        if method == gamenav::controller::Method::Orca {
+            assert_eq!(s.nav.arrived(), 8, "{s}");
+            assert!(s.reached_step.is_some() && s.nav.makespan() == s.reached_step);
+            assert_eq!(s.contacts_started, 0, "{s}");
+            assert!(s.nav.deadlock.is_none());
+        }
+    }
+}
+
+/// Per-robot goals: robots too far apart to sense each other each reach their own goal
+/// (in four different directions), with the game.
+#[test]
+fn a_robot_with_no_neighbours_reaches_its_own_goal() {
+    let text = world_text("circle")
+        .replace(
+            "start: Circle(count: 16, radius: 6.0, center: (0.0, 0.0)),",
+            "start: Positions([(0.0, 0.0), (30.0, 0.0), (0.0, 30.0), (30.0, 30.0)]),",
+        )
+        .replace(
+            "goal: Antipodal((0.0, 0.0)),",
+            "goal: PerRobot([(5.0, 0.0), (30.0, -5.0), (-4.0, 33.0), (26.0, 27.0)]),",
+        );
+    let world = parse(&text);
+    let goals = world.goal.per_robot().unwrap().to_vec();
+    let mut inv = Invariants::default();
+    let s = gamenav::run_world(world, None, None, &mut [&mut inv]).unwrap();
+    assert_eq!(s.nav.arrived(), 4, "{s}");
+    assert!(s.reached_step.is_some(), "{s}");
+    assert!(s.last.distance_to_goal < 0.3, "{s}");
+    // Straight lines: a lone robot's path is its straight-line distance less the last T
+    // (0.3 m of 5 m) it need not cover.
+    let ratio = s.nav.path_length_ratio();
+    assert!((0.92..1.02).contains(&ratio), "{ratio}: {s}");
+    assert_eq!(goals.len(), 4);
+}
+
+/// The deadlock detector flags a robot pinned against a wall between it and its goal, and
+/// not a run that succeeds.
+#[test]
+fn deadlock_detector_flags_a_deadlock_and_not_a_success() {
+    let text = world_text("circle")
+        .replace(
+            "start: Circle(count: 16, radius: 6.0, center: (0.0, 0.0)),",
+            "start: Positions([(0.0, 0.0)]),",
+        )
+        .replace(
+            "goal: Antipodal((0.0, 0.0)),",
+            "goal: PerRobot([(10.0, 0.0)]),",
+        )
+        .replace(
+            "obstacles: [],",
+            "obstacles: [Rect(center: (3.0, 0.0), width: 0.5, height: 8.0)],",
+        )
+        .replace("max_steps: 600,", "max_steps: 300,");
+    let s = gamenav::run_world(parse(&text), None, None, &mut []).unwrap();
+    let d = s
+        .nav
+        .deadlock
+        .as_ref()
+        .unwrap_or_else(|| panic!("no deadlock flagged:\n{s}"));
+    assert_eq!(d.robots, vec![0]);
+    assert!(s.timeout(), "{s}");
+    let ok = gamenav::run_world(
+        gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap(),
+        None,
+        None,
+        &mut [],
+    )
+    .unwrap();
+    assert!(ok.reached_step.is_some());
+    assert!(ok.nav.deadlock.is_none(), "flagged a successful run:\n{ok}");
+    assert!(!ok.timeout());
+}
+
+/// Per-robot goals are checked: one per robot, finite.
+#[test]
+fn per_robot_goals_must_match_the_team() {
+    let text = world_text("circle").replace(
+        "goal: Antipodal((0.0, 0.0)),",
+        "goal: PerRobot([(1.0, 0.0), (2.0, 0.0)]),",
+    );
+    let e = gamenav::world::parse(&text, std::path::Path::new("test.ron"))
+        .expect_err("rejected")
+        .to_string();
+    assert!(
+        e.contains("goal") && e.contains("2 goals for 16 robots"),
+        "{e}"
+    );
+}

@@ -65,7 +65,26 @@ pub struct GameParams {
     /// Relaxation lambda of Algorithm 1's simultaneous best-response iteration,
     /// x <- x + lambda (BR(x) - x), in (0, 1]: 1 is plain best response, which can cycle.
     pub relaxation: f64,
+    /// With per-robot goals, the goal a robot assigns each neighbour in its game.
+    pub neighbour_goals: NeighbourGoals,
 }
+
+/// How a robot models a neighbour's goal when robots have their own goals (with a team goal
+/// every player has it, as in the paper).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NeighbourGoals {
+    /// The point the neighbour would reach in [`VELOCITY_GOAL_HORIZON`] at its sensed
+    /// velocity: what it senses says where the neighbour is going.
+    #[default]
+    Velocity,
+    /// The neighbour's true goal (a known assignment).
+    Known,
+    /// The robot's own goal.
+    Own,
+}
+
+/// Horizon of the velocity model of a neighbour's goal, s.
+pub const VELOCITY_GOAL_HORIZON: f64 = 10.0;
 
 impl Default for GameParams {
     fn default() -> Self {
@@ -83,6 +102,7 @@ impl Default for GameParams {
             candidate_directions: 16,
             predictive_constraints: true,
             relaxation: 0.5,
+            neighbour_goals: NeighbourGoals::Velocity,
         }
     }
 }
@@ -114,7 +134,8 @@ impl Controller for GameController {
 /// Robot i's game, built from its observation. Player 0 is robot i.
 struct Game<'a> {
     params: &'a GameParams,
-    goal: Vec2,
+    /// Each player's goal (player 0's is the robot's own; the others' as modelled).
+    goals: Vec<Vec2>,
     /// Players' (sensed) positions.
     p: Vec<Vec2>,
     obstacles: &'a [Vec2],
@@ -242,9 +263,29 @@ impl<'a> Game<'a> {
             }
         }
         let ring = ring(params.candidate_directions);
+        let goals = (0..n)
+            .map(|a| {
+                if a == 0 || obs.neighbour_goals.len() != n - 1 {
+                    // The robot itself, or a team goal (neighbour goals not given).
+                    return obs.goal;
+                }
+                match params.neighbour_goals {
+                    NeighbourGoals::Own => obs.goal,
+                    NeighbourGoals::Known => obs.neighbour_goals[a - 1],
+                    NeighbourGoals::Velocity => {
+                        let v = obs
+                            .neighbour_velocities
+                            .get(a - 1)
+                            .copied()
+                            .unwrap_or_default();
+                        p[a] + v * VELOCITY_GOAL_HORIZON
+                    }
+                }
+            })
+            .collect();
         Self {
             params,
-            goal: obs.goal,
+            goals,
             p,
             obstacles: &obs.obstacles,
             neighbours,
@@ -283,7 +324,7 @@ impl<'a> Game<'a> {
     /// Gradient of J_a at the point y, given all strategies x.
     fn gradient_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> Vec2 {
         let pr = self.params;
-        let mut g = (y - self.goal) * (2.0 * pr.beta1);
+        let mut g = (y - self.goals[a]) * (2.0 * pr.beta1);
         if pr.beta2 != 0.0 {
             for &b in self.neighbours.get(a) {
                 g += (y - self.cohesion_target(a, b, x[b])) * (2.0 * pr.beta2);
@@ -472,7 +513,7 @@ impl<'a> Game<'a> {
     /// J_a(y) straight from Eq. (cost), given all strategies x.
     fn cost_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> f64 {
         let pr = self.params;
-        let mut j = pr.beta1 * (y - self.goal).norm_squared();
+        let mut j = pr.beta1 * (y - self.goals[a]).norm_squared();
         for &b in self.neighbours.get(a) {
             j += pr.beta2 * (y - self.cohesion_target(a, b, x[b])).norm_squared();
         }

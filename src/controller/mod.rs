@@ -26,8 +26,11 @@ pub struct Observation {
     /// The same obstacles' shapes, in the same order, moved by the same sensing error as
     /// their points (used by ORCA, which avoids polygons).
     pub obstacle_shapes: Vec<crate::geom::Shape>,
-    /// The team's goal (known to every robot).
+    /// The robot's goal: the team's (known to every robot), or its own.
     pub goal: Vec2,
+    /// With per-robot goals, the sensed neighbours' true goals, in the same order (what a
+    /// controller may use if the assignment is known; empty with a team goal).
+    pub neighbour_goals: Vec<Vec2>,
 }
 
 /// Why the chosen strategy is not the plain gradient step.

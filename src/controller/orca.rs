@@ -18,13 +18,13 @@ use super::{Controller, Decision, GameDiagnostics, Observation};
 use crate::geom::{Shape, Vec2};
 
 /// How far ahead ORCA avoids other robots, s.
-pub const TIME_HORIZON: f64 = 2.0;
+pub const TIME_HORIZON: f64 = 5.0;
 
 /// How far ahead ORCA avoids obstacles, s.
 pub const OBSTACLE_TIME_HORIZON: f64 = 1.0;
 
 /// Largest random perturbation of the preferred velocity, m/s.
-pub const PERTURBATION: f64 = 1e-4;
+pub const PERTURBATION: f64 = 1e-2;
 
 /// Sides of the polygon that stands for a point obstacle's disk.
 pub const POINT_POLYGON_SIDES: usize = 8;

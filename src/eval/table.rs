@@ -14,7 +14,9 @@ final_connectivity,mean_connectivity,\
 final_nearest_obstacle,mean_nearest_obstacle,min_nearest_obstacle,\
 final_distance_to_goal,mean_distance_to_goal,\
 contacts_robot_robot,contacts_robot_obstacle,robot_robot_pair_steps,robot_obstacle_pair_steps,\
-deepest_penetration,iterations_mean,iterations_max,max_nash_residual,stability_failures";
+deepest_penetration,iterations_mean,iterations_max,max_nash_residual,stability_failures,\
+robots_arrived,makespan,mean_time_to_goal,path_length_ratio,min_separation,\
+deadlock_step,deadlocked_robots,timeout";
 
 /// One run, as `runs.csv` holds it. Means are over the frames after the initial one;
 /// contacts count contacts that began; `min_nearest_obstacle` is the smallest
@@ -47,7 +49,22 @@ pub struct RunRecord {
     pub iterations_max: u64,
     pub max_nash_residual: f64,
     pub stability_failures: u64,
-    /// Running sums (not written).
+    /// Standard navigation metrics (see [`crate::navigation`]).
+    pub robots_arrived: u64,
+    /// The step the last robot arrived, if all did.
+    pub makespan: Option<u64>,
+    /// Mean arrival time of the robots that arrived, s.
+    pub mean_time_to_goal: Option<f64>,
+    pub path_length_ratio: f64,
+    /// Smallest surface gap between two robots, m.
+    pub min_separation: f64,
+    pub deadlock_step: Option<u64>,
+    pub deadlocked_robots: u64,
+    /// Ran to the step limit without reaching the goal.
+    pub timeout: bool,
+    /// Running state (not written).
+    nav: crate::navigation::NavStats,
+    max_steps: u64,
     games: u64,
     iterations_total: u64,
     frames: u64,
@@ -83,6 +100,16 @@ impl RunRecord {
             iterations_max: 0,
             max_nash_residual: 0.0,
             stability_failures: 0,
+            robots_arrived: 0,
+            makespan: None,
+            mean_time_to_goal: None,
+            path_length_ratio: f64::NAN,
+            min_separation: f64::INFINITY,
+            deadlock_step: None,
+            deadlocked_robots: 0,
+            timeout: false,
+            nav: Default::default(),
+            max_steps: 0,
             games: 0,
             iterations_total: 0,
             frames: 0,
@@ -90,7 +117,9 @@ impl RunRecord {
     }
 
     /// Folds one frame in.
-    pub fn observe(&mut self, _world: &World, f: &Frame, ideal_distance: f64) {
+    pub fn observe(&mut self, world: &World, f: &Frame, ideal_distance: f64) {
+        self.nav.observe(world, f);
+        self.max_steps = world.max_steps;
         let m = &f.metrics;
         self.final_cohesion = m.cohesion;
         self.final_connectivity = m.connectivity;
@@ -134,6 +163,17 @@ impl RunRecord {
 
     /// Completes the derived fields once the run has ended.
     pub fn finish(&mut self) {
+        let nav = &self.nav;
+        self.robots_arrived = nav.arrived() as u64;
+        self.makespan = nav.makespan();
+        self.mean_time_to_goal = nav.mean_time_to_goal();
+        self.path_length_ratio = nav.path_length_ratio();
+        self.min_separation = nav.min_separation;
+        self.deadlock_step = nav.deadlock.as_ref().map(|d| d.step);
+        self.deadlocked_robots = nav.deadlock.as_ref().map_or(0, |d| d.robots.len() as u64);
+        self.timeout = !self.reached && self.steps >= self.max_steps;
+        // The running state is not part of the record.
+        self.nav = Default::default();
         self.iterations_mean = if self.games > 0 {
             self.iterations_total as f64 / self.games as f64
         } else {
@@ -171,6 +211,14 @@ impl RunRecord {
             self.iterations_max.to_string(),
             f(self.max_nash_residual),
             self.stability_failures.to_string(),
+            self.robots_arrived.to_string(),
+            self.makespan.map_or(String::new(), |s| s.to_string()),
+            self.mean_time_to_goal.map_or(String::new(), f),
+            f(self.path_length_ratio),
+            f(self.min_separation),
+            self.deadlock_step.map_or(String::new(), |s| s.to_string()),
+            self.deadlocked_robots.to_string(),
+            self.timeout.to_string(),
         ]
         .join(",")
     }
@@ -220,6 +268,26 @@ impl RunRecord {
         r.iterations_max = int(23)?;
         r.max_nash_residual = num(24)?;
         r.stability_failures = int(25)?;
+        r.robots_arrived = int(26)?;
+        r.makespan = if v[27].is_empty() {
+            None
+        } else {
+            Some(int(27)?)
+        };
+        r.mean_time_to_goal = if v[28].is_empty() {
+            None
+        } else {
+            Some(num(28)?)
+        };
+        r.path_length_ratio = num(29)?;
+        r.min_separation = num(30)?;
+        r.deadlock_step = if v[31].is_empty() {
+            None
+        } else {
+            Some(int(31)?)
+        };
+        r.deadlocked_robots = int(32)?;
+        r.timeout = v[33] == "true";
         Ok(r)
     }
 }
@@ -312,6 +380,57 @@ pub fn summary_markdown(
                 r.robot_robot_contacts_per_run,
                 r.runs_with_robot_contact,
                 r.robot_obstacle_contacts_per_run,
+            );
+        }
+        s += "\nStandard navigation metrics: success as above; makespan, the step the last \
+              robot arrived (mean over runs where all did); mean time to goal over the robots \
+              that arrived (mean over runs); path-length ratio, path over straight-line \
+              distance (mean over robots, then runs); min separation, the smallest gap between \
+              two robots' surfaces in any run; runs with a deadlock and runs that timed out.\n\n";
+        s += "| method | success | makespan (steps) | mean time to goal (s) | path-length ratio | min separation (m) | runs with a deadlock | timeouts |\n";
+        s += "|---|---|---|---|---|---|---|---|\n";
+        for c in &plan.configs {
+            let rs: Vec<&RunRecord> = records
+                .iter()
+                .filter(|r| r.world == *name && r.method == c.method && r.noise == c.noise)
+                .collect();
+            let mean_of =
+                |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+            let show =
+                |x: Option<f64>, digits: usize| x.map_or("-".into(), |x| format!("{x:.digits$}"));
+            let n = rs.len().max(1) as f64;
+            let min_sep = rs
+                .iter()
+                .map(|r| r.min_separation)
+                .fold(f64::INFINITY, f64::min);
+            s += &format!(
+                "| {} | {:.0}% | {} | {} | {} | {} | {} | {} |\n",
+                c.label(),
+                100.0 * rs.iter().filter(|r| r.reached).count() as f64 / n,
+                show(
+                    mean_of(
+                        rs.iter()
+                            .filter_map(|r| r.makespan.map(|m| m as f64))
+                            .collect()
+                    ),
+                    1
+                ),
+                show(
+                    mean_of(rs.iter().filter_map(|r| r.mean_time_to_goal).collect()),
+                    1
+                ),
+                show(
+                    mean_of(
+                        rs.iter()
+                            .map(|r| r.path_length_ratio)
+                            .filter(|x| x.is_finite())
+                            .collect()
+                    ),
+                    3
+                ),
+                show(min_sep.is_finite().then_some(min_sep), 3),
+                rs.iter().filter(|r| r.deadlock_step.is_some()).count(),
+                rs.iter().filter(|r| r.timeout).count(),
             );
         }
         s += &format!("\n![{name}](figures/{name}.png)\n\n");

@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::controller::Method;
-use crate::controller::game::{ActionRule, GameParams};
+use crate::controller::game::{ActionRule, GameParams, NeighbourGoals};
 use crate::geom::{Shape, Vec2, v2};
 use schema::*;
 
@@ -45,18 +45,58 @@ pub enum WorldError {
     },
 }
 
-/// The goal: fixed, or moving along waypoints.
+/// The goal: the team's (fixed, or moving along waypoints), or one per robot.
 #[derive(Clone, Debug)]
 pub enum Goal {
     Fixed(Vec2),
-    Moving { waypoints: Vec<Vec2>, speed: f64 },
+    Moving {
+        waypoints: Vec<Vec2>,
+        speed: f64,
+    },
+    /// Robot i's goal is `goals[i]`, listed or given by `rule` from the start.
+    PerRobot {
+        goals: Vec<Vec2>,
+        rule: GoalRule,
+    },
+}
+
+/// Where per-robot goals come from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GoalRule {
+    /// Listed in the world file.
+    Listed,
+    /// The start reflected through this point.
+    Antipodal(Vec2),
+    /// The start mirrored across the vertical line at this x.
+    MirrorX(f64),
+}
+
+impl GoalRule {
+    /// The goals this rule gives robots starting at `start` (None for listed goals).
+    pub fn apply(&self, start: &[Vec2]) -> Option<Vec<Vec2>> {
+        match *self {
+            GoalRule::Listed => None,
+            GoalRule::Antipodal(c) => Some(start.iter().map(|p| c * 2.0 - p).collect()),
+            GoalRule::MirrorX(x) => Some(start.iter().map(|p| v2(2.0 * x - p.x, p.y)).collect()),
+        }
+    }
 }
 
 impl Goal {
-    /// Goal position at simulated time `t` (s), and whether the goal has finished moving.
+    /// Each robot's own goal, when robots have their own.
+    pub fn per_robot(&self) -> Option<&[Vec2]> {
+        match self {
+            Goal::PerRobot { goals, .. } => Some(goals),
+            _ => None,
+        }
+    }
+
+    /// Goal position at simulated time `t` (s), and whether the goal has finished moving;
+    /// with per-robot goals, their centroid.
     pub fn at(&self, t: f64) -> (Vec2, bool) {
         match self {
             Goal::Fixed(g) => (*g, true),
+            Goal::PerRobot { goals, .. } => (crate::metrics::centroid(goals), true),
             Goal::Moving { waypoints, speed } => {
                 let mut left = speed * t.max(0.0);
                 for w in waypoints.windows(2) {
@@ -370,6 +410,35 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
             let speed = positive("goal.speed", *speed)?;
             Goal::Moving { waypoints, speed }
         }
+        GoalSpec::PerRobot(list) => {
+            if list.len() != start.len() {
+                return bad(
+                    "goal",
+                    format!(
+                        "PerRobot lists {} goals for {} robots: give one per robot",
+                        list.len(),
+                        start.len()
+                    ),
+                );
+            }
+            let goals = list
+                .iter()
+                .enumerate()
+                .map(|(k, p)| point(&format!("goal[{k}]"), *p))
+                .collect::<Check<Vec<_>>>()?;
+            Goal::PerRobot {
+                goals,
+                rule: GoalRule::Listed,
+            }
+        }
+        GoalSpec::Antipodal(c) => {
+            let rule = GoalRule::Antipodal(point("goal", *c)?);
+            per_robot_by_rule(rule, &start)?
+        }
+        GoalSpec::MirrorX(x) => {
+            let x = point("goal", (*x, 0.0))?.x;
+            per_robot_by_rule(GoalRule::MirrorX(x), &start)?
+        }
     };
     let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
 
@@ -458,6 +527,11 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
                     format!("must be in (0, 1], got {r}"),
                 );
             }
+        },
+        neighbour_goals: match c.neighbour_goals {
+            NeighbourGoalsSpec::Velocity => NeighbourGoals::Velocity,
+            NeighbourGoalsSpec::Known => NeighbourGoals::Known,
+            NeighbourGoalsSpec::Own => NeighbourGoals::Own,
         },
     };
     if game.tau < 2.0 * radius && !s.allow_collisions {
@@ -595,6 +669,15 @@ fn check_placement(start: &[Vec2], radius: f64, obstacles: &[Shape]) -> Check<()
 /// obstacles before giving up.
 const INSTANCE_ATTEMPTS: u64 = 1000;
 
+/// Per-robot goals by `rule` from `start`.
+fn per_robot_by_rule(rule: GoalRule, start: &[Vec2]) -> Check<Goal> {
+    let goals = rule.apply(start).expect("a rule gives goals");
+    for (k, g) in goals.iter().enumerate() {
+        point(&format!("goal (robot {k}'s)"), (g.x, g.y))?;
+    }
+    Ok(Goal::PerRobot { goals, rule })
+}
+
 impl World {
     /// Warnings about parameters that are valid but likely not what the author meant.
     pub fn warnings(&self) -> Vec<String> {
@@ -624,10 +707,13 @@ impl World {
         w
     }
 
-    /// Whether the (final) goal lies inside an obstacle.
+    /// Whether the (final) goal, or some robot's goal, lies inside an obstacle.
     pub fn goal_inside_obstacle(&self) -> bool {
-        let g = self.goal.at(f64::INFINITY).0;
-        self.obstacles.iter().any(|o| o.signed_distance(g) < 0.0)
+        let final_goal = [self.goal.at(f64::INFINITY).0];
+        let goals = self.goal.per_robot().unwrap_or(&final_goal);
+        goals
+            .iter()
+            .any(|g| self.obstacles.iter().any(|o| o.signed_distance(*g) < 0.0))
     }
 
     /// Instance `k` of this world: the start, obstacles and goal moved within the world's
@@ -695,6 +781,13 @@ impl World {
                     waypoints: waypoints.iter().map(|w| w + g).collect(),
                     speed: *speed,
                 },
+                // Rule goals follow the moved start; listed goals move by the offset.
+                Goal::PerRobot { goals, rule } => Goal::PerRobot {
+                    goals: rule
+                        .apply(&start)
+                        .unwrap_or_else(|| goals.iter().map(|p| p + g).collect()),
+                    rule: *rule,
+                },
             };
             if check_placement(&start, self.team.radius, &obstacles).is_ok() {
                 let mut w = self.clone();
@@ -752,6 +845,14 @@ impl World {
                     waypoints.len(),
                     speed
                 );
+            }
+            Goal::PerRobot { rule, .. } => {
+                let how = match rule {
+                    GoalRule::Listed => "listed".to_owned(),
+                    GoalRule::Antipodal(c) => format!("antipodal through ({}, {})", c.x, c.y),
+                    GoalRule::MirrorX(x) => format!("mirrored across x = {x}"),
+                };
+                let _ = writeln!(s, "  goal: one per robot, {how}");
             }
         }
         let _ = writeln!(s, "  reach threshold T: {} m", self.reach_threshold);

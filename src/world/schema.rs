@@ -128,6 +128,14 @@ pub enum GoalSpec {
     /// A goal that starts at the first waypoint and moves along the polyline at `speed`
     /// m/s (as if the team followed a person), stopping at the last waypoint.
     Moving { waypoints: Vec<P2>, speed: f64 },
+    /// Each robot its own goal, in robot order (one per robot).
+    PerRobot(Vec<P2>),
+    /// Each robot's goal is its start reflected through this point: on a circle about it,
+    /// the antipode; groups at opposite sides of a junction swap.
+    Antipodal(P2),
+    /// Each robot's goal is its start mirrored across the vertical line at this x: groups
+    /// on either side swap sides, keeping their lanes.
+    MirrorX(f64),
 }
 
 /// A fixed obstacle.
@@ -196,6 +204,24 @@ pub struct ControllerSpec {
     /// (0, 1]. Default 0.5.
     #[serde(default = "default_relaxation")]
     pub relaxation: f64,
+    /// With per-robot goals, how a robot models a neighbour's goal in its game. Default
+    /// `Velocity`. (With a team goal every player has the team's goal, as in the paper.)
+    #[serde(default)]
+    pub neighbour_goals: NeighbourGoalsSpec,
+}
+
+/// How a robot models its neighbours' goals when every robot has its own.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+pub enum NeighbourGoalsSpec {
+    /// Inferred from the neighbour's sensed velocity: the point it would reach in 10 s at
+    /// that velocity (a still neighbour wants to stay). Communication-free and uses only
+    /// what the robot senses.
+    #[default]
+    Velocity,
+    /// The neighbour's true goal: the assignment is known to every robot beforehand.
+    Known,
+    /// The robot's own goal, as if the team shared it (the paper's model).
+    Own,
 }
 
 /// Action rule of the game controller.
