@@ -226,3 +226,31 @@ fn per_robot_goals_must_match_the_team() {
         "{e}"
     );
 }
+
+/// ORCA with two robots head-on in physics (each to the other's start): both arrive,
+/// never a contact, invariants held every frame.
+#[test]
+fn orca_head_on_in_physics() {
+    let text = world_text("circle")
+        .replace(
+            "start: Circle(count: 16, radius: 6.0, center: (0.0, 0.0)),",
+            "start: Positions([(-5.0, 0.0), (5.0, 0.0)]),",
+        )
+        .replace(
+            "goal: Antipodal((0.0, 0.0)),",
+            "goal: PerRobot([(5.0, 0.0), (-5.0, 0.0)]),",
+        );
+    let mut inv = Invariants::default();
+    let s = gamenav::run_method(
+        parse(&text),
+        gamenav::controller::Method::Orca,
+        0.0,
+        None,
+        None,
+        &mut [&mut inv],
+    )
+    .unwrap();
+    assert_eq!(s.nav.arrived(), 2, "{s}");
+    assert_eq!(s.contacts_started, 0, "{s}");
+    assert!(s.nav.min_separation > 0.0, "{s}");
+}
