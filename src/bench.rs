@@ -228,7 +228,7 @@ fn full(
         Some(path) => Some(crate::record::Recorder::create(
             path,
             world,
-            crate::record::default_trail(world.robot_count()),
+            &crate::record::RecordOptions::for_team(world.robot_count()),
         )?),
         None => None,
     };

@@ -40,7 +40,8 @@ pub fn run_world(
 }
 
 /// Like [`run_world`], with `method` instead of the world's own and sensor noise `noise`
-/// (standard deviation as a fraction of the sensed distance).
+/// (standard deviation as a fraction of the sensed distance); a recording gets the team
+/// size's default layers.
 pub fn run_method(
     world: World,
     method: controller::Method,
@@ -49,13 +50,29 @@ pub fn run_method(
     recording: Option<&Path>,
     extra: &mut [&mut dyn Observer],
 ) -> anyhow::Result<Summary> {
+    let options = record::RecordOptions::for_team(world.robot_count());
+    run_recorded(
+        world,
+        method,
+        noise,
+        max_steps,
+        recording.map(|p| (p, options)),
+        extra,
+    )
+}
+
+/// Like [`run_method`], recording to a path with the given options.
+pub fn run_recorded(
+    world: World,
+    method: controller::Method,
+    noise: f64,
+    max_steps: Option<u64>,
+    recording: Option<(&Path, record::RecordOptions)>,
+    extra: &mut [&mut dyn Observer],
+) -> anyhow::Result<Summary> {
     let steps = max_steps.unwrap_or(world.max_steps);
     let mut recorder = match recording {
-        Some(path) => Some(record::Recorder::create(
-            path,
-            &world,
-            record::default_trail(world.robot_count()),
-        )?),
+        Some((path, options)) => Some(record::Recorder::create(path, &world, &options)?),
         None => None,
     };
     let mut summary = Summary::default();

@@ -82,8 +82,22 @@ enum Command {
         #[arg(long)]
         force: bool,
         /// Also write the run's row of runs.csv (with its header) to FILE.
-        #[arg(long, value_name = "FILE", requires = "instance")]
+        #[arg(long, value_name = "FILE")]
         csv: Option<PathBuf>,
+        /// Re-run exactly the run FILE.rrd records (its world file's text, seed, instance,
+        /// method, noise and step limit are stored in it), recording to --out [default:
+        /// FILE.reproduced.rrd beside it]. The trajectory is bit-identical: compare the
+        /// summaries' trajectory hashes.
+        #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["seed", "instance", "method", "noise", "steps"])]
+        reproduce: Option<PathBuf>,
+        /// Record the game's internals (each robot's strategy, its neighbours' estimated
+        /// strategies, its sensing disk, its cost terms, Nash residual and iterations)
+        /// [default: for teams of up to 100 robots].
+        #[arg(long, conflicts_with = "no_internals")]
+        internals: bool,
+        /// Do not record the game's internals.
+        #[arg(long)]
+        no_internals: bool,
     },
     /// Evaluate methods over randomised instances of worlds, in parallel, and write
     /// runs.csv, contacts.csv, curves.csv, summary.md and figures into DIR.
@@ -114,6 +128,11 @@ enum Command {
         /// the shard directories with `gamenav merge`.
         #[arg(long, value_name = "K/N")]
         shard: Option<Shard>,
+        /// Also write a recording (with the game's internals) of every failed run (goal not
+        /// reached, contact, deadlock, timeout) into DIR/failures/, listed in summary.md
+        /// with the command that replays each.
+        #[arg(long)]
+        record_failures: bool,
     },
     /// Combine the output directories of `eval --shard` runs into the files an unsharded
     /// evaluation writes.
@@ -220,6 +239,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             out,
             jobs,
             shard,
+            record_failures,
         } => {
             let worlds = if worlds.is_empty() {
                 eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
@@ -253,6 +273,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 jobs,
                 shard,
                 progress_bar: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                record_failures,
             };
             let s = eval::evaluate(&opts)?;
             println!(
@@ -329,16 +350,53 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             csv,
             strict,
             force,
+            reproduce,
+            internals,
+            no_internals,
         } => {
-            let mut w = world::load_with_seed(&world, seed)?;
-            if let Some(k) = instance {
+            // The run: from the world file and the flags, or as a recording describes it.
+            let (spec, reproduced_from) = match &reproduce {
+                Some(rrd) => (
+                    gamenav::record::read_run_spec(rrd)
+                        .map_err(|e| BadArgument(format!("{e:#}")))?,
+                    Some(rrd.clone()),
+                ),
+                None => {
+                    let text = world::read_text(&world)?;
+                    let method = match method {
+                        Some(m) => m,
+                        None => world::parse(&text, &world)?.method,
+                    };
+                    (
+                        gamenav::record::RunSpec::new(
+                            &world, &text, seed, instance, method, noise, steps,
+                        ),
+                        None,
+                    )
+                }
+            };
+            let world_path = PathBuf::from(&spec.world_file);
+            let mut w = world::parse_with_seed(&spec.world_text, &world_path, spec.seed)?;
+            if let Some(k) = spec.instance {
                 w = w.instance(k).map_err(BadArgument)?;
             }
-            let method = method.unwrap_or(w.method);
+            let method = Method::parse(&spec.method).ok_or_else(|| {
+                BadArgument(format!("unknown method {:?} in the recording", spec.method))
+            })?;
+            let (noise, steps) = (spec.noise, spec.steps);
+            if csv.is_some() && spec.instance.is_none() {
+                return Err(BadArgument(
+                    "--csv needs --instance: runs.csv rows describe instances".into(),
+                )
+                .into());
+            }
             let recording = if no_record {
                 None
             } else {
-                let path = out.unwrap_or_else(|| default_recording(&world));
+                let path = out.unwrap_or_else(|| match &reproduced_from {
+                    Some(rrd) => rrd.with_extension("reproduced.rrd"),
+                    None => default_recording(&world),
+                });
                 if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
                     std::fs::create_dir_all(dir).map_err(|e| {
                         anyhow::anyhow!("cannot create directory {}: {e}", dir.display())
@@ -354,8 +412,18 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     ))
                     .into());
                 }
+                if reproduced_from.as_deref() == Some(path.as_path()) {
+                    return Err(BadArgument(format!(
+                        "--out {} is the recording being reproduced; write elsewhere",
+                        path.display()
+                    ))
+                    .into());
+                }
                 Some(path)
             };
+            let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
+            options.internals = (options.internals || internals) && !no_internals;
+            options.spec = Some(spec);
             let _ = ctrlc::set_handler(|| {
                 gamenav::sim::INTERRUPT.store(true, std::sync::atomic::Ordering::Relaxed);
             });
@@ -365,12 +433,12 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             if strict {
                 observers.push(&mut strict_check);
             }
-            let summary = gamenav::run_method(
+            let summary = gamenav::run_recorded(
                 w,
                 method,
                 noise,
                 steps,
-                recording.as_deref(),
+                recording.as_deref().map(|p| (p, options)),
                 &mut observers,
             )?;
             println!("{summary}");

@@ -16,13 +16,129 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use rerun::blueprint::components::{PanelState, PlayState};
 use rerun::blueprint::{
-    Blueprint, BlueprintPanel, Grid, Horizontal, SelectionPanel, Spatial2DView, TimePanel,
+    Blueprint, BlueprintPanel, Grid, Horizontal, SelectionPanel, Spatial2DView, Tabs, TimePanel,
     TimeSeriesView,
 };
 
 use crate::geom::{Shape, Vec2, circle};
 use crate::sim::{Frame, Observer};
 use crate::world::{Goal, World};
+
+/// Name of the recording property that holds the [`RunSpec`] (under `__properties`).
+pub const RUN_PROPERTY: &str = "gamenav_run";
+
+/// What a recording holds to be re-run exactly: the world file's text and hash, the run's
+/// choices, and the build that made it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunSpec {
+    /// The world file as given on the command line.
+    pub world_file: String,
+    /// Its text, whole.
+    pub world_text: String,
+    /// FNV-1a 64 of the text, hex.
+    pub world_hash: String,
+    /// `--seed`, if it replaced the file's.
+    pub seed: Option<u64>,
+    /// `--instance`, if a randomised instance ran.
+    pub instance: Option<u64>,
+    pub method: String,
+    pub noise: f64,
+    /// `--steps`, if it replaced the world's limit.
+    pub steps: Option<u64>,
+    pub gamenav_version: String,
+    pub git_revision: String,
+}
+
+/// FNV-1a, 64 bits.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+impl RunSpec {
+    /// The spec of a run of the world file `world_file` (text `world_text`).
+    pub fn new(
+        world_file: &Path,
+        world_text: &str,
+        seed: Option<u64>,
+        instance: Option<u64>,
+        method: crate::controller::Method,
+        noise: f64,
+        steps: Option<u64>,
+    ) -> Self {
+        Self {
+            world_file: world_file.display().to_string(),
+            world_text: world_text.to_owned(),
+            world_hash: format!("{:016x}", fnv1a(world_text.as_bytes())),
+            seed,
+            instance,
+            method: method.name().to_owned(),
+            noise,
+            steps,
+            gamenav_version: env!("CARGO_PKG_VERSION").to_owned(),
+            git_revision: env!("GAMENAV_GIT_REVISION").to_owned(),
+        }
+    }
+
+    /// A short Markdown description, for the Viewer.
+    fn markdown(&self) -> String {
+        format!(
+            "# gamenav run\n\n| | |\n|---|---|\n| world file | `{}` |\n| world hash (FNV-1a 64) | `{}` |\n| seed | {} |\n| instance | {} |\n| method | {} |\n| noise | {} |\n| step limit | {} |\n| gamenav | {} ({}) |\n\nReplay: `gamenav run --reproduce THIS.rrd`\n",
+            self.world_file,
+            self.world_hash,
+            self.seed.map_or("the file's".into(), |s| s.to_string()),
+            self.instance
+                .map_or("the file as written".into(), |k| k.to_string()),
+            self.method,
+            self.noise,
+            self.steps.map_or("the world's".into(), |s| s.to_string()),
+            self.gamenav_version,
+            self.git_revision
+        )
+    }
+}
+
+/// Reads the [`RunSpec`] back from a recording gamenav wrote.
+pub fn read_run_spec(path: &Path) -> anyhow::Result<RunSpec> {
+    use arrow::array::{Array, ListArray, StringArray};
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot open recording {}", path.display()))?;
+    let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
+        .with_context(|| format!("{} is not a Rerun recording", path.display()))?;
+    let wanted = format!("/__properties/{RUN_PROPERTY}");
+    for msg in messages {
+        let msg = msg.with_context(|| format!("{}: damaged recording", path.display()))?;
+        let re_log_types::LogMsg::ArrowMsg(_, arrow_msg) = msg else {
+            continue;
+        };
+        let batch = &arrow_msg.batch;
+        let entity = batch.schema().metadata().get("rerun:entity_path").cloned();
+        if entity.as_deref() != Some(wanted.as_str()) {
+            continue;
+        }
+        for (field, column) in batch.schema().fields().iter().zip(batch.columns()) {
+            if !field.name().ends_with(":text") {
+                continue;
+            }
+            let Some(list) = column.as_any().downcast_ref::<ListArray>() else {
+                continue;
+            };
+            let values = list.values();
+            if let Some(text) = values.as_any().downcast_ref::<StringArray>()
+                && !text.is_empty()
+            {
+                return ron::from_str(text.value(0)).with_context(|| {
+                    format!("{}: unreadable gamenav run properties", path.display())
+                });
+            }
+        }
+    }
+    anyhow::bail!(
+        "{} holds no gamenav run properties (not written by gamenav, or by a version before --reproduce)",
+        path.display()
+    )
+}
 
 /// How many past frames a trail shows.
 pub const DEFAULT_TRAIL: usize = 60;
@@ -31,6 +147,32 @@ pub const DEFAULT_TRAIL: usize = 60;
 /// (8 bytes per robot per trail frame), which a paper-size team can afford and a swarm
 /// cannot (and would not show legibly).
 pub const TRAIL_MAX_ROBOTS: usize = 50;
+
+/// Teams up to this size get the game's internals recorded by default (per robot and frame:
+/// its strategy, its neighbours' estimated strategies, its sensing disk, its cost terms).
+pub const INTERNALS_MAX_ROBOTS: usize = 100;
+
+/// What a recording holds beyond the world and the team metrics.
+#[derive(Clone, Debug, Default)]
+pub struct RecordOptions {
+    /// Frames of trail per robot (0: none).
+    pub trail: usize,
+    /// Record the game's internals.
+    pub internals: bool,
+    /// The run's description, stored as a recording property (for `run --reproduce`).
+    pub spec: Option<RunSpec>,
+}
+
+impl RecordOptions {
+    /// The defaults for a team of `robots`: trails and internals for small teams.
+    pub fn for_team(robots: usize) -> Self {
+        Self {
+            trail: default_trail(robots),
+            internals: robots <= INTERNALS_MAX_ROBOTS,
+            spec: None,
+        }
+    }
+}
 
 /// The trail length a team of `robots` gets by default.
 pub fn default_trail(robots: usize) -> usize {
@@ -55,6 +197,16 @@ pub struct Recorder {
     /// Every `PATH_EVERY`-th frame's positions, for the full paths drawn at the end.
     history: Vec<Vec<[f32; 2]>>,
     last: Option<(u64, f64)>,
+    /// The game's internals layer, when recorded.
+    internals: Option<Internals>,
+}
+
+/// State of the internals layer: the previous frame's positions and neighbour lists (the
+/// ones the decisions of the next frame were made from).
+#[derive(Default)]
+struct Internals {
+    positions: Vec<Vec2>,
+    neighbours: crate::sensing::Neighbours,
 }
 
 /// Frames between the samples of the full paths logged at the last frame.
@@ -83,24 +235,40 @@ pub fn robot_color(i: usize) -> rerun::Color {
     rerun::Color::from_rgb(to(r), to(g), to(b))
 }
 
-/// The Viewer layout: the world beside the metric plots.
+/// The Viewer layout: the world beside the team metrics first; the game's internals in
+/// second tabs (the world with every robot's strategy, estimates and sensing disk, and the
+/// robots' cost terms), hidden until their tab is opened.
 pub fn blueprint() -> Blueprint {
     let plot = |title: &str, origin: &str| TimeSeriesView::new(title).with_origin(origin).into();
     Blueprint::new(
         Horizontal::new([
-            Spatial2DView::new("World")
-                .with_origin("/")
-                .with_contents(["+ /world/**"])
-                .into(),
-            Grid::new([
-                plot("Cohesion: mean pairwise distance (m)", "/metrics/cohesion"),
-                plot("Connectivity: 100·λ2/N (%)", "/metrics/connectivity"),
-                plot("Nearest obstacle (m)", "/metrics/nearest_obstacle"),
-                plot("Distance to goal (m)", "/metrics/distance_to_goal"),
-                plot("Contacts (pairs)", "/metrics/contacts"),
-                plot("Game iterations", "/metrics/game"),
+            Tabs::new([
+                Spatial2DView::new("World")
+                    .with_origin("/")
+                    .with_contents(["+ /world/**", "- /world/internals/**"])
+                    .into(),
+                Spatial2DView::new("World + game internals")
+                    .with_origin("/")
+                    .with_contents(["+ /world/**"])
+                    .into(),
             ])
-            .with_grid_columns(2)
+            .into(),
+            Tabs::new([
+                Grid::new([
+                    plot("Cohesion: mean pairwise distance (m)", "/metrics/cohesion"),
+                    plot("Connectivity: 100·λ2/N (%)", "/metrics/connectivity"),
+                    plot("Nearest obstacle (m)", "/metrics/nearest_obstacle"),
+                    plot("Distance to goal (m)", "/metrics/distance_to_goal"),
+                    plot("Contacts (pairs)", "/metrics/contacts"),
+                    plot("Game iterations", "/metrics/game"),
+                ])
+                .with_grid_columns(2)
+                .with_name("Team metrics")
+                .into(),
+                TimeSeriesView::new("Robots: cost terms, Nash residual, iterations")
+                    .with_origin("/robots")
+                    .into(),
+            ])
             .into(),
         ])
         .with_column_shares([0.55, 0.45]),
@@ -126,7 +294,8 @@ pub fn temp_path(dest: &Path) -> PathBuf {
 
 impl Recorder {
     /// Opens the temporary file beside `dest` and logs the static parts of `world`.
-    pub fn create(dest: &Path, world: &World, trail_len: usize) -> anyhow::Result<Self> {
+    pub fn create(dest: &Path, world: &World, options: &RecordOptions) -> anyhow::Result<Self> {
+        let trail_len = options.trail;
         let tmp = temp_path(dest);
         let rec = rerun::RecordingStreamBuilder::new("gamenav")
             .with_blueprint(blueprint())
@@ -144,17 +313,35 @@ impl Recorder {
             has_obstacles: !world.obstacles.is_empty(),
             history: Vec::new(),
             last: None,
+            internals: options.internals.then(Internals::default),
         };
-        if let Err(e) = r.log_static(world) {
+        if let Err(e) = r.log_static(world, options.spec.as_ref()) {
             r.abandon();
             return Err(e);
         }
         Ok(r)
     }
 
-    fn log_static(&self, world: &World) -> anyhow::Result<()> {
+    fn log_static(&self, world: &World, spec: Option<&RunSpec>) -> anyhow::Result<()> {
         let rec = &self.rec;
         rec.send_recording_name(format!("gamenav: {}", world.name))?;
+        if let Some(spec) = spec {
+            rec.send_property(
+                RUN_PROPERTY,
+                &rerun::TextDocument::new(ron::ser::to_string_pretty(
+                    spec,
+                    ron::ser::PrettyConfig::default(),
+                )?),
+            )?;
+            rec.log_static(
+                "run/info",
+                &rerun::TextDocument::from_markdown(spec.markdown()),
+            )?;
+            rec.log_static(
+                "run/world_file",
+                &rerun::TextDocument::new(spec.world_text.clone()),
+            )?;
+        }
         rec.log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))?;
         // A faint frame around everything the run can reach, so the 2D view opens on the
         // whole world rather than on the robots' first positions.
@@ -304,6 +491,73 @@ impl Recorder {
         let _ = std::fs::remove_file(tmp);
     }
 
+    /// The game's internals of this frame's decisions, made from the previous frame's
+    /// positions and neighbour lists: per robot its strategy, its neighbours' estimated
+    /// strategies with lines from where they were, its sensing disk, and as scalars its cost
+    /// terms, Nash residual and iterations.
+    fn log_internals(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+        let Some(state) = self.internals.as_mut() else {
+            return Ok(());
+        };
+        let rec = &self.rec;
+        if !f.decisions.is_empty() && state.positions.len() == f.decisions.len() {
+            for (i, d) in f.decisions.iter().enumerate() {
+                let color = self.colors[i];
+                let base = format!("world/internals/robot_{i}");
+                let from = state.positions[i];
+                rec.log(
+                    format!("{base}/strategy"),
+                    &rerun::Points2D::new([p(d.strategy)])
+                        .with_radii([0.07_f32])
+                        .with_colors([color]),
+                )?;
+                let neighbours = state.neighbours.of(i);
+                let pairs: Vec<(Vec2, Vec2)> = neighbours
+                    .iter()
+                    .zip(&d.diagnostics.estimates)
+                    .map(|(&j, e)| (state.positions[j as usize], *e))
+                    .collect();
+                rec.log(
+                    format!("{base}/estimates"),
+                    &rerun::Points2D::new(pairs.iter().map(|(_, e)| p(*e)))
+                        .with_radii([0.05_f32])
+                        .with_colors([color]),
+                )?;
+                rec.log(
+                    format!("{base}/estimate_lines"),
+                    &rerun::LineStrips2D::new(pairs.iter().map(|(a, e)| [p(*a), p(*e)]))
+                        .with_radii([0.01_f32])
+                        .with_colors([color]),
+                )?;
+                rec.log(
+                    format!("{base}/sensing"),
+                    &rerun::LineStrips2D::new([circle(from, world.game.sensing_distance, 48)
+                        .into_iter()
+                        .map(p)
+                        .collect::<Vec<_>>()])
+                    .with_radii([0.01_f32])
+                    .with_colors([color]),
+                )?;
+                let g = &d.diagnostics;
+                let series = format!("robots/robot_{i}");
+                for (name, x) in [
+                    ("cost/goal", g.cost_terms[0]),
+                    ("cost/cohesion", g.cost_terms[1]),
+                    ("cost/obstacle", g.cost_terms[2]),
+                    ("nash_residual", g.nash_residual),
+                    ("iterations", g.iterations as f64),
+                ] {
+                    if x.is_finite() {
+                        rec.log(format!("{series}/{name}"), &rerun::Scalars::single(x))?;
+                    }
+                }
+            }
+        }
+        state.positions = f.positions.to_vec();
+        state.neighbours = f.neighbours.clone();
+        Ok(())
+    }
+
     fn scalar(&self, path: &str, x: f64) -> anyhow::Result<()> {
         if x.is_finite() {
             self.rec.log(path, &rerun::Scalars::single(x))?;
@@ -413,6 +667,7 @@ impl Observer for Recorder {
                 .with_colors([rerun::Color::from_rgb(255, 140, 0)])
                 .with_labels(labels),
         )?;
+        self.log_internals(world, f)?;
         let m = &f.metrics;
         self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion)?;
         self.scalar("metrics/cohesion/ideal_R", world.game.ideal_distance)?;
@@ -487,4 +742,95 @@ pub fn extent(world: &World) -> (Vec2, Vec2) {
     }
     let margin = 2.0 * world.game.ideal_distance;
     (lo - Vec2::repeat(margin), hi + Vec2::repeat(margin))
+}
+
+/// One series of `curves.rrd`: the mean of a metric over an evaluation's runs of one world
+/// and configuration, per step, with its 95% confidence band.
+pub struct CurveSeries {
+    pub world: String,
+    pub metric: &'static str,
+    /// Entity-path-safe configuration name (`game`, `game_noise0.1`, ...).
+    pub config: String,
+    /// (step, mean, CI half-width).
+    pub points: Vec<(u64, f64, f64)>,
+    /// The configuration's index: its colour, the same in every plot.
+    pub color: usize,
+}
+
+/// Writes an evaluation's curves as a recording: `curves/<world>/<metric>/<config>` (the
+/// mean) with `/ci_low` and `/ci_high` beside it, on the `step` timeline; one plot per world
+/// and metric. Written to a temporary file and renamed into place.
+pub fn write_curves(
+    dest: &Path,
+    worlds: &[String],
+    metrics: &[&str],
+    series: &[CurveSeries],
+) -> anyhow::Result<()> {
+    let tmp = temp_path(dest);
+    let views: Vec<rerun::blueprint::ContainerLike> = worlds
+        .iter()
+        .flat_map(|w| {
+            metrics.iter().map(move |m| {
+                TimeSeriesView::new(format!("{w}: {m}"))
+                    .with_origin(format!("/curves/{w}/{m}"))
+                    .into()
+            })
+        })
+        .collect();
+    let blueprint = Blueprint::new(Grid::new(views).with_grid_columns(metrics.len() as u32))
+        .with_time_panel(TimePanel::new().with_timeline("step"));
+    let rec = rerun::RecordingStreamBuilder::new("gamenav-eval")
+        .with_blueprint(blueprint)
+        .save(&tmp)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    let result = (|| -> anyhow::Result<()> {
+        rec.send_recording_name("gamenav evaluation curves")?;
+        for s in series {
+            let base = format!("curves/{}/{}/{}", s.world, s.metric, s.config);
+            let color = robot_color(s.color);
+            rec.log_static(
+                base.as_str(),
+                &rerun::SeriesLines::new()
+                    .with_names([s.config.as_str()])
+                    .with_colors([color])
+                    .with_widths([2.0_f32]),
+            )?;
+            for band in ["ci_low", "ci_high"] {
+                rec.log_static(
+                    format!("{base}/{band}"),
+                    &rerun::SeriesLines::new()
+                        .with_names([format!("{} {band}", s.config)])
+                        .with_colors([color])
+                        .with_widths([0.5_f32]),
+                )?;
+            }
+            for &(step, mean, half) in &s.points {
+                if !(mean.is_finite() && half.is_finite()) {
+                    continue;
+                }
+                rec.set_time_sequence("step", step as i64);
+                rec.log(base.as_str(), &rerun::Scalars::single(mean))?;
+                rec.log(
+                    format!("{base}/ci_low"),
+                    &rerun::Scalars::single(mean - half),
+                )?;
+                rec.log(
+                    format!("{base}/ci_high"),
+                    &rerun::Scalars::single(mean + half),
+                )?;
+            }
+        }
+        rec.flush_blocking()
+            .map_err(|e| anyhow::anyhow!("cannot flush {}: {e}", tmp.display()))?;
+        Ok(())
+    })();
+    drop(rec);
+    match result {
+        Ok(()) => std::fs::rename(&tmp, dest)
+            .with_context(|| format!("cannot move {} to {}", tmp.display(), dest.display())),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
 }

@@ -65,6 +65,9 @@ pub struct Summary {
     pub nav: crate::navigation::NavStats,
     /// The world's step limit.
     pub max_steps: u64,
+    /// FNV-1a 64 over the bits of every frame's positions and velocities: equal for
+    /// bit-identical trajectories.
+    pub trajectory_hash: u64,
 }
 
 impl Summary {
@@ -86,6 +89,17 @@ impl Summary {
 impl Observer for Summary {
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         self.nav.observe(world, f);
+        if f.step == 0 {
+            self.trajectory_hash = 0xcbf2_9ce4_8422_2325;
+        }
+        for v in f.positions.iter().chain(f.velocities) {
+            for x in [v.x, v.y] {
+                for b in x.to_bits().to_le_bytes() {
+                    self.trajectory_hash =
+                        (self.trajectory_hash ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            }
+        }
         if f.step == 0 {
             self.max_steps = world.max_steps;
             self.world = world.name.clone();
@@ -265,10 +279,11 @@ impl fmt::Display for Summary {
             },
             self.max_nash_residual
         )?;
-        write!(
+        writeln!(
             f,
             "                 stability condition failed in {} games; gradient step infeasible in {} ({} without any feasible strategy)",
             self.stability_failures, self.constrained_games, self.escapes
-        )
+        )?;
+        write!(f, "trajectory hash  {:016x}", self.trajectory_hash)
     }
 }

@@ -92,3 +92,131 @@ fn serde_json_lite(s: &str) -> Vec<[f64; 2]> {
     assert!(nums.len().is_multiple_of(2), "{s}");
     nums.chunks(2).map(|c| [c[0], c[1]]).collect()
 }
+
+const PROPERTIES_AND_COSTS: &str = r#"
+import sys
+from rerun.experimental import RrdReader
+path = sys.argv[1]
+spec, goal_costs, strategies = None, [], 0
+for chunk in RrdReader(path).stream():
+    rb = chunk.to_record_batch()
+    if chunk.entity_path == "/__properties/gamenav_run":
+        col = [n for n in rb.schema.names if n.endswith(":text")][0]
+        spec = rb.column(col).to_pylist()[0][0]
+    if chunk.entity_path == "/robots/robot_3/cost/goal":
+        col = [n for n in rb.schema.names if n.endswith("Scalars:scalars")][0]
+        goal_costs += [v[0] for v in rb.column(col).to_pylist()]
+    if chunk.entity_path == "/world/internals/robot_3/strategy" and not chunk.is_static:
+        strategies += rb.num_rows
+assert spec is not None, "no run properties"
+print("SPEC", spec.replace("\n", " "))
+print("GOAL_COSTS", len(goal_costs), min(goal_costs), max(goal_costs))
+print("STRATEGIES", strategies)
+"#;
+
+/// A recording describes its run (world text and hash, instance, method, noise, version,
+/// git revision, read back by the Rerun Python SDK), carries a robot's cost-term series,
+/// and `run --reproduce` re-runs it to the identical trajectory hash.
+#[test]
+fn recordings_describe_their_run_and_reproduce_it_exactly() {
+    let Some(tools) = rerun_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("run.rrd");
+    let world = root().join("worlds/area_obstacles.ron");
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_gamenav"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let hash = text
+            .lines()
+            .find_map(|l| l.strip_prefix("trajectory hash"))
+            .expect("summary has a trajectory hash")
+            .trim()
+            .to_owned();
+        (text, hash)
+    };
+    let (_, original) = run(&[
+        "run",
+        world.to_str().unwrap(),
+        "--instance",
+        "4",
+        "--method",
+        "game",
+        "--noise",
+        "0.05",
+        "--steps",
+        "120",
+        "--out",
+        rrd.to_str().unwrap(),
+    ]);
+    let out = Command::new(&tools.python)
+        .args(["-c", PROPERTIES_AND_COSTS])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let spec = text.lines().find_map(|l| l.strip_prefix("SPEC ")).unwrap();
+    let world_text = std::fs::read_to_string(&world).unwrap();
+    let hash = format!("{:016x}", gamenav::record::fnv1a(world_text.as_bytes()));
+    for want in [
+        "instance: Some(4)".to_owned(),
+        "method: \"game\"".to_owned(),
+        "noise: 0.05".to_owned(),
+        "steps: Some(120)".to_owned(),
+        format!("world_hash: \"{hash}\""),
+        format!("gamenav_version: \"{}\"", env!("CARGO_PKG_VERSION")),
+        "git_revision:".to_owned(),
+        "name: \\\"area_obstacles\\\"".to_owned(),
+    ] {
+        assert!(spec.contains(&want), "run properties lack {want:?}: {spec}");
+    }
+    let costs: Vec<&str> = text
+        .lines()
+        .find_map(|l| l.strip_prefix("GOAL_COSTS "))
+        .unwrap()
+        .split(' ')
+        .collect();
+    assert_eq!(
+        costs[0], "120",
+        "one goal-cost value per decision frame: {text}"
+    );
+    assert!(costs[2].parse::<f64>().unwrap() > 0.0);
+    assert!(text.contains("STRATEGIES 120"), "{text}");
+    let reproduced = dir.path().join("again.rrd");
+    let (_, again) = run(&[
+        "run",
+        "--reproduce",
+        rrd.to_str().unwrap(),
+        "--out",
+        reproduced.to_str().unwrap(),
+    ]);
+    assert_eq!(again, original, "--reproduce changed the trajectory");
+    // The reproduced recording describes the same run.
+    assert_eq!(
+        gamenav::record::read_run_spec(&reproduced).unwrap(),
+        gamenav::record::read_run_spec(&rrd).unwrap()
+    );
+    // A recording without the properties is refused cleanly.
+    let bare = dir.path().join("bare.rrd");
+    let w = gamenav::world::load(&world).unwrap();
+    gamenav::run_world(w, Some(3), Some(&bare), &mut []).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_gamenav"))
+        .args(["run", "--reproduce", bare.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no gamenav run properties"));
+}

@@ -510,17 +510,29 @@ impl<'a> Game<'a> {
         }
     }
 
+    /// The goal, cohesion and obstacle terms of J_a(y), given all strategies x.
+    fn cost_terms(&self, a: usize, y: Vec2, x: &[Vec2]) -> [f64; 3] {
+        let pr = self.params;
+        let goal = pr.beta1 * (y - self.goals[a]).norm_squared();
+        let cohesion: f64 = self
+            .neighbours
+            .get(a)
+            .iter()
+            .map(|&b| pr.beta2 * (y - self.cohesion_target(a, b, x[b])).norm_squared())
+            .sum();
+        let obstacle: f64 = self
+            .obstacles_of
+            .get(a)
+            .iter()
+            .map(|&k| -pr.beta3 * (y - self.obstacles[k]).norm_squared())
+            .sum();
+        [goal, cohesion, obstacle]
+    }
+
     /// J_a(y) straight from Eq. (cost), given all strategies x.
     fn cost_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> f64 {
-        let pr = self.params;
-        let mut j = pr.beta1 * (y - self.goals[a]).norm_squared();
-        for &b in self.neighbours.get(a) {
-            j += pr.beta2 * (y - self.cohesion_target(a, b, x[b])).norm_squared();
-        }
-        for &k in self.obstacles_of.get(a) {
-            j -= pr.beta3 * (y - self.obstacles[k]).norm_squared();
-        }
-        j
+        let [goal, cohesion, obstacle] = self.cost_terms(a, y, x);
+        goal + cohesion + obstacle
     }
 
     /// max_a |grad_a J_a| at the strategies x.
@@ -597,6 +609,8 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     diag.active_constraints = own.broken;
     diag.fallback = own.fallback;
     diag.nash_residual = game.residual(&x);
+    diag.cost_terms = game.cost_terms(0, x[0], &x);
+    diag.estimates = x[1..].to_vec();
     (x[0], diag)
 }
 
@@ -633,7 +647,7 @@ pub fn constrained_step(
         active_constraints: own.broken,
         fallback: own.fallback,
         stable: true,
-        residual_trace: Vec::new(),
+        ..GameDiagnostics::default()
     };
     (own.strategy, diag)
 }

@@ -70,6 +70,12 @@ pub struct GameDiagnostics {
     pub stable: bool,
     /// Nash residual after each iteration (only when tracing was asked for).
     pub residual_trace: Vec<f64>,
+    /// The neighbours' estimated strategies at the end of the game, in the order of the
+    /// observation's neighbours (empty for methods without a game).
+    pub estimates: Vec<Vec2>,
+    /// Goal, cohesion and obstacle terms of the robot's own cost at its chosen strategy
+    /// (zero for methods without a game).
+    pub cost_terms: [f64; 3],
 }
 
 /// A controller's answer for one robot.

@@ -336,6 +336,39 @@ pub struct Options {
     pub shard: Option<Shard>,
     /// Show a progress bar (a terminal) instead of plain progress lines.
     pub progress_bar: bool,
+    /// Re-run every failed run with a recording (game internals included) into
+    /// `out/failures/`, and list them in `summary.md`.
+    pub record_failures: bool,
+}
+
+/// A failed run with its recording (`--record-failures`).
+#[derive(Clone, Debug)]
+pub struct Failure {
+    pub world: String,
+    pub config: String,
+    pub instance: u64,
+    /// Why it failed: goal not reached, contact, deadlock, timeout.
+    pub reasons: Vec<&'static str>,
+    /// The recording, relative to the evaluation directory.
+    pub recording: PathBuf,
+}
+
+/// Why a run failed, if it did: the goal not reached, a contact, a deadlock, a timeout.
+pub fn failure_reasons(r: &RunRecord) -> Vec<&'static str> {
+    let mut why = Vec::new();
+    if !r.reached {
+        why.push("goal not reached");
+    }
+    if r.contacts_robot_robot + r.contacts_robot_obstacle > 0 {
+        why.push("contact");
+    }
+    if r.deadlock_step.is_some() {
+        why.push("deadlock");
+    }
+    if r.timeout {
+        why.push("timeout");
+    }
+    why
 }
 
 /// What an evaluation (or a merge) holds before it is written.
@@ -431,7 +464,12 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
     }
     let wall = start.elapsed().as_secs_f64();
     let results = results.into_inner().expect("results lock");
-    write_outputs(&opts.out, &results, opts.shard)?;
+    let failures = if opts.record_failures {
+        record_failures(opts, &worlds, &keys, &results.records, &pool)?
+    } else {
+        Vec::new()
+    };
+    write_outputs(&opts.out, &results, opts.shard, &failures)?;
     Ok(Summary {
         runs: keys.len() as u64,
         robot_steps: steps.into_inner(),
@@ -465,7 +503,95 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_outputs(out: &Path, r: &Results, shard: Option<Shard>) -> anyhow::Result<()> {
+/// Re-runs every failed run with a recording into `out/failures/` (in parallel); each
+/// re-run must retrace its run (same step count), or the evaluation is in error.
+fn record_failures(
+    opts: &Options,
+    worlds: &[World],
+    keys: &[(usize, RunKey)],
+    records: &[Option<RunRecord>],
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<Vec<Failure>> {
+    let dir = opts.out.join("failures");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let texts: Vec<String> = opts
+        .plan
+        .worlds
+        .iter()
+        .map(|p| world::read_text(p).map_err(anyhow::Error::from))
+        .collect::<anyhow::Result<_>>()?;
+    let failed: Vec<(&RunKey, &RunRecord, Vec<&'static str>)> = keys
+        .iter()
+        .filter_map(|(i, key)| {
+            let r = records[*i].as_ref()?;
+            let why = failure_reasons(r);
+            (!why.is_empty()).then_some((key, r, why))
+        })
+        .collect();
+    use rayon::prelude::*;
+    pool.install(|| {
+        failed
+            .par_iter()
+            .map(|(key, record, why)| {
+                let config = opts.plan.configs[key.config];
+                let name = format!(
+                    "{}_{}{}_{}.rrd",
+                    worlds[key.world].name,
+                    config.method,
+                    if config.noise > 0.0 {
+                        format!("_noise{}", fmt_num(config.noise))
+                    } else {
+                        String::new()
+                    },
+                    key.instance
+                );
+                let w = worlds[key.world]
+                    .instance(key.instance)
+                    .map_err(anyhow::Error::msg)?;
+                let mut options = crate::record::RecordOptions::for_team(w.robot_count());
+                options.internals = true;
+                options.spec = Some(crate::record::RunSpec::new(
+                    &opts.plan.worlds[key.world],
+                    &texts[key.world],
+                    None,
+                    Some(key.instance),
+                    config.method,
+                    config.noise,
+                    None,
+                ));
+                let path = dir.join(&name);
+                let s = crate::run_recorded(
+                    w,
+                    config.method,
+                    config.noise,
+                    None,
+                    Some((&path, options)),
+                    &mut [],
+                )?;
+                anyhow::ensure!(
+                    s.steps == record.steps,
+                    "the recorded re-run of {name} took {} steps, the run {}",
+                    s.steps,
+                    record.steps
+                );
+                Ok(Failure {
+                    world: worlds[key.world].name.clone(),
+                    config: config.label(),
+                    instance: key.instance,
+                    reasons: why.clone(),
+                    recording: Path::new("failures").join(name),
+                })
+            })
+            .collect()
+    })
+}
+
+fn write_outputs(
+    out: &Path,
+    r: &Results,
+    shard: Option<Shard>,
+    failures: &[Failure],
+) -> anyhow::Result<()> {
     write_atomically(&out.join("plan.txt"), r.plan.describe(&r.names).as_bytes())?;
     let shard_file = out.join("shard.txt");
     match shard {
@@ -542,8 +668,55 @@ fn write_outputs(out: &Path, r: &Results, shard: Option<Shard>) -> anyhow::Resul
         }
     }
     write_atomically(&out.join("curves.csv"), curves.as_bytes())?;
+    // The same curves for the Viewer.
+    let series: Vec<crate::record::CurveSeries> =
+        r.curves
+            .iter()
+            .flat_map(|((w, c), curve)| {
+                let cfg = r.plan.configs[*c];
+                let config = if cfg.noise > 0.0 {
+                    format!("{}_noise{}", cfg.method, fmt_num(cfg.noise))
+                } else {
+                    cfg.method.to_string()
+                };
+                CURVE_METRICS.iter().enumerate().map(move |(k, metric)| {
+                    crate::record::CurveSeries {
+                        world: r.names[*w].clone(),
+                        metric,
+                        config: config.clone(),
+                        points: curve
+                            .iter()
+                            .enumerate()
+                            .filter_map(|(step, row)| {
+                                row[k].mean_ci().map(|(m, h)| (step as u64, m, h))
+                            })
+                            .collect(),
+                        color: *c,
+                    }
+                })
+            })
+            .collect();
+    crate::record::write_curves(&out.join("curves.rrd"), &r.names, &CURVE_METRICS, &series)?;
     let records: Vec<RunRecord> = r.records.iter().flatten().cloned().collect();
-    let md = table::summary_markdown(&r.plan, &r.names, &r.ideal, &records);
+    let mut md = table::summary_markdown(&r.plan, &r.names, &r.ideal, &records);
+    if !failures.is_empty() {
+        md += &format!(
+            "## Failed runs ({})\n\nEach recorded with the game's internals; replay one exactly with the command beside it (from this directory).\n\n| world | method | instance | why | recording | replay |\n|---|---|---|---|---|---|\n",
+            failures.len()
+        );
+        for f in failures {
+            md += &format!(
+                "| {} | {} | {} | {} | [{}]({}) | `gamenav run --reproduce {}` |\n",
+                f.world,
+                f.config,
+                f.instance,
+                f.reasons.join(", "),
+                f.recording.display(),
+                f.recording.display(),
+                f.recording.display()
+            );
+        }
+    }
     write_atomically(&out.join("summary.md"), md.as_bytes())?;
     let fig_dir = out.join("figures");
     std::fs::create_dir_all(&fig_dir)?;
@@ -678,7 +851,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         contacts,
         curves,
     };
-    write_outputs(out, &results, None)
+    write_outputs(out, &results, None, &[])
 }
 
 /// Progress on stderr: a bar with ETA on a terminal, plain lines otherwise.

@@ -187,11 +187,16 @@ pub fn load(path: &Path) -> Result<World, WorldError> {
 
 /// Like [`load`], with the file's seed replaced by `seed` when given.
 pub fn load_with_seed(path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
+    parse_with_seed(&read_text(path)?, path, seed)
+}
+
+/// Reads a world file's text (UTF-8, or an error naming where it stops being so).
+pub fn read_text(path: &Path) -> Result<String, WorldError> {
     let text = std::fs::read(path).map_err(|source| WorldError::Io {
         path: path.to_owned(),
         source,
     })?;
-    let text = String::from_utf8(text).map_err(|e| {
+    String::from_utf8(text).map_err(|e| {
         let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
         let s = String::from_utf8_lossy(valid);
         let line = 1 + s.matches('\n').count();
@@ -202,8 +207,7 @@ pub fn load_with_seed(path: &Path, seed: Option<u64>) -> Result<World, WorldErro
             col,
             message: "the file is not UTF-8 text".into(),
         }
-    })?;
-    parse_with_seed(&text, path, seed)
+    })
 }
 
 /// Parses and validates world-file text; `path` names it in errors and gives the default name.
@@ -211,7 +215,8 @@ pub fn parse(text: &str, path: &Path) -> Result<World, WorldError> {
     parse_with_seed(text, path, None)
 }
 
-fn parse_with_seed(text: &str, path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
+/// Like [`parse`], with the file's seed replaced by `seed` when given.
+pub fn parse_with_seed(text: &str, path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
     let mut file: WorldFile =
         ron::Options::default()
             .from_str(text)
