@@ -209,6 +209,9 @@ struct Internals {
     neighbours: crate::sensing::Neighbours,
 }
 
+/// Frames between the recorder's checks that the file is being written.
+const FLUSH_EVERY: u64 = 100;
+
 /// Frames between the samples of the full paths logged at the last frame.
 const PATH_EVERY: u64 = 5;
 
@@ -454,6 +457,27 @@ impl Recorder {
     /// Logs the robots' full paths at the last frame, flushes the recording and renames it
     /// into place.
     pub fn finish(self) -> anyhow::Result<PathBuf> {
+        match self.finish_inner() {
+            Ok(()) => {}
+            Err(e) => {
+                self.abandon();
+                return Err(e);
+            }
+        }
+        let Self { rec, tmp, dest, .. } = self;
+        drop(rec);
+        std::fs::rename(&tmp, &dest).with_context(|| {
+            format!(
+                "cannot move recording {} to {}",
+                tmp.display(),
+                dest.display()
+            )
+        })?;
+        Ok(dest)
+    }
+
+    /// The full paths and the final flush.
+    fn finish_inner(&self) -> anyhow::Result<()> {
         if let Some((step, time)) = self.last
             && self.history.len() > 1
         {
@@ -469,19 +493,18 @@ impl Recorder {
                 .with_colors(self.colors.iter().copied()),
             )?;
         }
-        self.rec
-            .flush_blocking()
-            .map_err(|e| anyhow::anyhow!("cannot flush recording {}: {e}", self.tmp.display()))?;
-        let Self { rec, tmp, dest, .. } = self;
-        drop(rec);
-        std::fs::rename(&tmp, &dest).with_context(|| {
-            format!(
-                "cannot move recording {} to {}",
-                tmp.display(),
-                dest.display()
+        self.flush()
+    }
+
+    /// Writes out what is buffered; an error means the file could not be written (a full
+    /// disk, a file-size limit, a vanished directory).
+    fn flush(&self) -> anyhow::Result<()> {
+        self.rec.flush_blocking().map_err(|e| {
+            anyhow::anyhow!(
+                "writing the recording {} failed (disk full or file too large?): {e}",
+                self.tmp.display()
             )
-        })?;
-        Ok(dest)
+        })
     }
 
     /// Drops the recording and deletes its temporary file.
@@ -616,6 +639,12 @@ impl Observer for Recorder {
             self.history.push(pos.clone());
         }
         self.last = Some((f.step, f.time));
+        // A write failure (a full disk) surfaces here, within FLUSH_EVERY frames of it,
+        // and ends the run with an error; the partial file is removed.
+        if f.step > 0 && f.step.is_multiple_of(FLUSH_EVERY) {
+            self.flush()
+                .with_context(|| format!("at step {}", f.step))?;
+        }
         self.trail.push_back(pos);
         while self.trail.len() > self.trail_len.max(1) {
             self.trail.pop_front();

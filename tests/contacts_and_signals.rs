@@ -238,3 +238,30 @@ fn an_unwritable_recording_path_fails_before_the_run() {
         "x"
     );
 }
+
+/// A disk that fills up mid-run (here: a 100 kB file-size limit, with SIGXFSZ ignored so
+/// writes fail as they do on a full disk): the run stops with a clear error at the failure,
+/// exit code 1, and leaves neither the final file nor the temporary one.
+#[test]
+fn a_full_disk_mid_run_is_a_clear_error_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = common::root().join("worlds/obstacle_field.ron");
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "trap '' XFSZ; ulimit -f 200; exec '{}' run '{}' --out full.rrd",
+            env!("CARGO_BIN_EXE_gamenav"),
+            world.display()
+        ))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("writing the recording") && err.contains("at step"),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
