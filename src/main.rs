@@ -212,6 +212,14 @@ fn main() -> ExitCode {
     }
 }
 
+/// Whether the file at `path` starts like a Rerun recording.
+fn is_recording(path: &Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 3];
+    std::fs::File::open(path)
+        .is_ok_and(|mut f| f.read_exact(&mut magic).is_ok() && &magic == b"RRF")
+}
+
 fn default_recording(world: &Path) -> PathBuf {
     let stem = world
         .file_stem()
@@ -355,28 +363,27 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             no_internals,
         } => {
             // The run: from the world file and the flags, or as a recording describes it.
-            let (spec, reproduced_from) = match &reproduce {
-                Some(rrd) => (
-                    gamenav::record::read_run_spec(rrd)
-                        .map_err(|e| BadArgument(format!("{e:#}")))?,
-                    Some(rrd.clone()),
-                ),
+            let (spec, mut w, reproduced_from) = match &reproduce {
+                Some(rrd) => {
+                    let spec = gamenav::record::read_run_spec(rrd)
+                        .map_err(|e| BadArgument(format!("{e:#}")))?;
+                    let w = world::parse_with_seed(
+                        &spec.world_text,
+                        Path::new(&spec.world_file),
+                        spec.seed,
+                    )?;
+                    (spec, w, Some(rrd.clone()))
+                }
                 None => {
                     let text = world::read_text(&world)?;
-                    let method = match method {
-                        Some(m) => m,
-                        None => world::parse(&text, &world)?.method,
-                    };
-                    (
-                        gamenav::record::RunSpec::new(
-                            &world, &text, seed, instance, method, noise, steps,
-                        ),
-                        None,
-                    )
+                    let w = world::parse_with_seed(&text, &world, seed)?;
+                    let method = method.unwrap_or(w.method);
+                    let spec = gamenav::record::RunSpec::new(
+                        &world, &text, seed, instance, method, noise, steps,
+                    );
+                    (spec, w, None)
                 }
             };
-            let world_path = PathBuf::from(&spec.world_file);
-            let mut w = world::parse_with_seed(&spec.world_text, &world_path, spec.seed)?;
             if let Some(k) = spec.instance {
                 w = w.instance(k).map_err(BadArgument)?;
             }
@@ -402,10 +409,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                         anyhow::anyhow!("cannot create directory {}: {e}", dir.display())
                     })?;
                 }
-                if !force
-                    && path.exists()
-                    && !std::fs::read(&path).is_ok_and(|b| b.starts_with(b"RRF"))
-                {
+                if !force && path.exists() && !is_recording(&path) {
                     return Err(BadArgument(format!(
                         "{} exists and is not a Rerun recording; refusing to overwrite it (pass --force to overwrite)",
                         path.display()
@@ -427,9 +431,15 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let _ = ctrlc::set_handler(|| {
                 gamenav::sim::INTERRUPT.store(true, std::sync::atomic::Ordering::Relaxed);
             });
-            let mut row = eval::RunObserverHandle::new(&w, method, noise);
+            // The runs.csv row is built only when asked for.
+            let mut row = csv
+                .is_some()
+                .then(|| eval::RunObserverHandle::new(&w, method, noise));
             let mut strict_check = StrictContacts;
-            let mut observers: Vec<&mut dyn gamenav::sim::Observer> = vec![&mut row];
+            let mut observers: Vec<&mut dyn gamenav::sim::Observer> = Vec::new();
+            if let Some(r) = row.as_mut() {
+                observers.push(r);
+            }
             if strict {
                 observers.push(&mut strict_check);
             }
@@ -442,7 +452,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 &mut observers,
             )?;
             println!("{summary}");
-            if let Some(path) = csv {
+            if let (Some(path), Some(row)) = (csv, row) {
                 let text = format!("{}\n{}\n", eval::table::HEADER, row.finish().to_csv());
                 std::fs::write(&path, text)
                     .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
