@@ -833,19 +833,33 @@ pub fn write_curves(
                         .with_widths([0.5_f32]),
                 )?;
             }
-            for &(step, mean, half) in &s.points {
-                if !(mean.is_finite() && half.is_finite()) {
-                    continue;
-                }
-                rec.set_time_sequence("step", step as i64);
-                rec.log(base.as_str(), &rerun::Scalars::single(mean))?;
-                rec.log(
+            // One column per series: a chunk each, not a row per step.
+            let points: Vec<&(u64, f64, f64)> = s
+                .points
+                .iter()
+                .filter(|(_, m, h)| m.is_finite() && h.is_finite())
+                .collect();
+            let steps = || {
+                rerun::TimeColumn::new_sequence("step", points.iter().map(|(k, _, _)| *k as i64))
+            };
+            for (path, values) in [
+                (
+                    base.clone(),
+                    points.iter().map(|(_, m, _)| *m).collect::<Vec<f64>>(),
+                ),
+                (
                     format!("{base}/ci_low"),
-                    &rerun::Scalars::single(mean - half),
-                )?;
-                rec.log(
+                    points.iter().map(|(_, m, h)| m - h).collect(),
+                ),
+                (
                     format!("{base}/ci_high"),
-                    &rerun::Scalars::single(mean + half),
+                    points.iter().map(|(_, m, h)| m + h).collect(),
+                ),
+            ] {
+                rec.send_columns(
+                    path,
+                    [steps()],
+                    rerun::Scalars::new(values).columns_of_unit_batches()?,
                 )?;
             }
         }
