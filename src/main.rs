@@ -103,8 +103,8 @@ enum Command {
     /// runs.csv, contacts.csv, curves.csv, summary.md and figures into DIR.
     ///
     /// Without --methods and --noise it runs the paper's evaluation and ORCA: the paper's
-    /// five methods and `orca` without noise, and `game` with 10% noise. With either, it
-    /// runs every method at every noise level.
+    /// five methods and `orca` without noise, and `game` with 10% noise (--paper leaves
+    /// ORCA out). With either, it runs every method at every noise level.
     Eval {
         /// World files [default: the three paper worlds].
         #[arg(long, num_args = 1.., value_name = "W")]
@@ -115,6 +115,10 @@ enum Command {
         /// Sensor-noise levels [default: 0, and 0.1 for game].
         #[arg(long, num_args = 1.., value_name = "X", value_parser = parse_noise)]
         noise: Vec<f64>,
+        /// Exactly the paper's evaluation: its five methods without noise and `game` with
+        /// 10% noise, without ORCA (1,800 runs on the paper worlds).
+        #[arg(long, conflicts_with_all = ["methods", "noise"])]
+        paper: bool,
         /// Instances per world and configuration.
         #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         runs: u64,
@@ -243,6 +247,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             worlds,
             methods,
             noise,
+            paper,
             runs,
             out,
             jobs,
@@ -254,7 +259,12 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             } else {
                 worlds
             };
-            let configs = if methods.is_empty() && noise.is_empty() {
+            let configs = if paper {
+                eval::paper_configs()
+                    .into_iter()
+                    .filter(|c| c.method != Method::Orca)
+                    .collect()
+            } else if methods.is_empty() && noise.is_empty() {
                 eval::paper_configs()
             } else {
                 let methods = if methods.is_empty() {

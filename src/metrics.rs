@@ -277,11 +277,9 @@ pub fn algebraic_connectivity_dense(positions: &[Vec2], range: f64) -> f64 {
 
 /// lambda2 of a dense Laplacian (at least 2 x 2), clamped at 0 against rounding.
 fn second_smallest_eigenvalue(l: nalgebra::DMatrix<f64>) -> f64 {
-    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(l)
-        .eigenvalues
-        .iter()
-        .copied()
-        .collect();
+    // Eigenvalues only: the same QR iterations as the full decomposition, without
+    // accumulating the eigenvectors.
+    let mut ev: Vec<f64> = l.symmetric_eigenvalues().iter().copied().collect();
     ev.sort_by(f64::total_cmp);
     ev[1].max(0.0)
 }

@@ -143,6 +143,11 @@ struct Game<'a> {
     neighbours: Lists,
     /// For each player, the obstacle points within sensing distance of it.
     obstacles_of: Lists,
+    /// For each player, the centres of its hard constraints that a strategy in its step
+    /// disk could break (see [`Game::constraints`]).
+    hard: Lists<Vec2>,
+    /// Each player's curvature h_a (see [`Game::curvature`]).
+    curvatures: Vec<f64>,
     /// Unit directions of the fallback ring, relative to the descent direction.
     ring: std::sync::Arc<[Vec2]>,
 }
@@ -184,14 +189,14 @@ impl Pick {
 /// the computed circle crossings), m.
 const SLACK: f64 = 1e-9;
 
-/// Per-player index lists in one allocation.
-struct Lists {
-    items: Vec<usize>,
+/// Per-player lists in one allocation.
+struct Lists<T = usize> {
+    items: Vec<T>,
     /// End of each player's list in `items`.
     ends: Vec<usize>,
 }
 
-impl Lists {
+impl<T> Lists<T> {
     fn with_capacity(players: usize, items: usize) -> Self {
         Self {
             items: Vec::with_capacity(items),
@@ -199,12 +204,12 @@ impl Lists {
         }
     }
 
-    fn push(&mut self, list: impl IntoIterator<Item = usize>) {
+    fn push(&mut self, list: impl IntoIterator<Item = T>) {
         self.items.extend(list);
         self.ends.push(self.items.len());
     }
 
-    fn get(&self, a: usize) -> &[usize] {
+    fn get(&self, a: usize) -> &[T] {
         let start = if a == 0 { 0 } else { self.ends[a - 1] };
         &self.items[start..self.ends[a]]
     }
@@ -230,6 +235,15 @@ fn ring(k: u32) -> std::sync::Arc<[Vec2]> {
         r.borrow_mut().push((k, v.clone()));
         v
     })
+}
+
+/// Buffers of the best responses, reused across players and iterations.
+#[derive(Default)]
+struct Scratch {
+    /// The constraint centres of the current player.
+    constraints: Vec<Vec2>,
+    /// Candidate strategies within the step disk and their costs.
+    candidates: Vec<(Vec2, f64)>,
 }
 
 /// One player's best response.
@@ -262,6 +276,26 @@ impl<'a> Game<'a> {
                 );
             }
         }
+        let reach = params.tau + params.alpha;
+        let r2 = reach * reach;
+        let mut hard = Lists::with_capacity(n, 4 * n);
+        for a in 0..n {
+            let pa = p[a];
+            let near = |q: &Vec2| (q - pa).norm_squared() < r2;
+            let others = (0..n).filter(|&b| b != a).map(|b| p[b]).filter(near);
+            let points = obstacles_of
+                .get(a)
+                .iter()
+                .map(|&k| obs.obstacles[k])
+                .filter(near);
+            hard.push(others.chain(points));
+        }
+        let curvatures = (0..n)
+            .map(|a| {
+                params.beta1 + params.beta2 * neighbours.get(a).len() as f64
+                    - params.beta3 * obstacles_of.get(a).len() as f64
+            })
+            .collect();
         let ring = ring(params.candidate_directions);
         let goals = (0..n)
             .map(|a| {
@@ -290,15 +324,15 @@ impl<'a> Game<'a> {
             obstacles: &obs.obstacles,
             neighbours,
             obstacles_of,
+            hard,
+            curvatures,
             ring,
         }
     }
 
     /// Curvature h_a: J_a(p_a + d) = J_a(p_a) + grad . d + h_a |d|^2.
     fn curvature(&self, a: usize) -> f64 {
-        let pr = self.params;
-        pr.beta1 + pr.beta2 * self.neighbours.get(a).len() as f64
-            - pr.beta3 * self.obstacles_of.get(a).len() as f64
+        self.curvatures[a]
     }
 
     /// Cohesion target z for player `a` with respect to neighbour strategy `xb`: the point
@@ -345,30 +379,17 @@ impl<'a> Game<'a> {
     /// strategy that meets the hard ones allows.
     fn constraints(&self, a: usize, x: &[Vec2], out: &mut Vec<Vec2>) -> usize {
         out.clear();
-        let pa = self.p[a];
-        let reach = self.params.tau + self.params.alpha;
-        let r2 = reach * reach;
-        let near = |q: &Vec2| (q - pa).norm_squared() < r2;
-        out.extend(
-            (0..self.p.len())
-                .filter(|&b| b != a)
-                .map(|b| self.p[b])
-                .filter(near),
-        );
-        out.extend(
-            self.obstacles_of
-                .get(a)
-                .iter()
-                .map(|&k| self.obstacles[k])
-                .filter(near),
-        );
+        out.extend_from_slice(self.hard.get(a));
         let hard = out.len();
         if self.params.predictive_constraints {
+            let pa = self.p[a];
+            let reach = self.params.tau + self.params.alpha;
+            let r2 = reach * reach;
             out.extend(
                 (0..self.p.len())
                     .filter(|&b| b != a && x[b] != self.p[b])
                     .map(|b| x[b])
-                    .filter(near),
+                    .filter(|q| (q - pa).norm_squared() < r2),
             );
         }
         hard
@@ -383,7 +404,7 @@ impl<'a> Game<'a> {
     /// of the boundary circles cross. Those points, a ring of directions and staying put are
     /// the candidates; the feasible one of least cost wins. For h_a > 0 the cost is
     /// h_a |x - x*|^2 + const, so this finds the exact constrained optimum.
-    fn best_response(&self, a: usize, x: &[Vec2], scratch: &mut Vec<Vec2>) -> Response {
+    fn best_response(&self, a: usize, x: &[Vec2], scratch: &mut Scratch) -> Response {
         let pr = self.params;
         let pa = self.p[a];
         let grad = self.gradient_at(a, pa, x);
@@ -404,8 +425,8 @@ impl<'a> Game<'a> {
             }
         };
         let preferred = pa + step;
-        let hard = self.constraints(a, x, scratch);
-        let qs: &[Vec2] = scratch;
+        let hard = self.constraints(a, x, &mut scratch.constraints);
+        let qs: &[Vec2] = &scratch.constraints;
         let tau = pr.tau;
         // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
         let violation = |y: Vec2| {
@@ -437,52 +458,88 @@ impl<'a> Game<'a> {
             grad.dot(&d) + h * d.norm_squared()
         };
         let on_circle = pr.action == ActionRule::Unit;
-        // Lexicographic choice: meet the hard constraints; then the soft ones, or break
-        // them least; then least cost. Without any strategy meeting the hard constraints,
-        // break them least.
-        let mut pick = Pick::new(pa);
-        let consider = |pick: &mut Pick, y: Vec2| {
-            if !crate::geom::finite(y) || (y - pa).norm() > pr.alpha * (1.0 + 1e-9) {
-                return;
-            }
-            let c = cost(y);
-            // A candidate that cannot beat a fully feasible best needs no constraint check.
-            if pick.best.is_some_and(|(_, bv, bc)| bv == 0.0 && c >= bc) {
-                return;
-            }
-            let (vh, vs) = violation(y);
-            pick.offer(y, vh, vs, c);
+        // |y - pa| <= alpha (1 + 1e-9), with the square root only near the boundary (the
+        // same answer as comparing the norm).
+        let limit = pr.alpha * (1.0 + 1e-9);
+        let (lo, hi) = (limit * limit * (1.0 - 1e-12), limit * limit * (1.0 + 1e-12));
+        let in_reach = |y: Vec2| {
+            let d2 = (y - pa).norm_squared();
+            crate::geom::finite(y) && (d2 <= lo || (d2 <= hi && d2.sqrt() <= limit))
         };
-        // Exact boundary candidates.
+        // Exact boundary candidates, in a fixed order: per constraint, the projection of the
+        // unconstrained optimum onto its tau-circle, its crossings with the later
+        // constraints' circles and with the step circle; then staying put.
         let optimum = if h > 0.0 && !on_circle {
             pa - grad / (2.0 * h)
         } else {
             preferred
         };
-        for (k, q) in qs.iter().enumerate() {
-            if !on_circle {
-                let u = optimum - q;
-                let n = u.norm();
-                let dir = if n > 1e-12 {
-                    u / n
-                } else {
-                    (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x())
-                };
-                consider(&mut pick, q + dir * tau);
-                for q2 in &qs[k + 1..] {
-                    for y in circle_intersections(*q, tau, *q2, tau) {
-                        consider(&mut pick, y);
+        let mut candidates = std::mem::take(&mut scratch.candidates);
+        candidates.clear();
+        {
+            let mut add = |y: Vec2| {
+                if in_reach(y) {
+                    candidates.push((y, cost(y)));
+                }
+            };
+            for (k, q) in qs.iter().enumerate() {
+                if !on_circle {
+                    let u = optimum - q;
+                    let n = u.norm();
+                    let dir = if n > 1e-12 {
+                        u / n
+                    } else {
+                        (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x())
+                    };
+                    add(q + dir * tau);
+                    for q2 in &qs[k + 1..] {
+                        circle_intersections(*q, tau, *q2, tau).for_each(&mut add);
                     }
                 }
+                circle_intersections(pa, pr.alpha, *q, tau).for_each(&mut add);
             }
-            for y in circle_intersections(pa, pr.alpha, *q, tau) {
-                consider(&mut pick, y);
-            }
+            add(pa);
         }
-        consider(&mut pick, pa);
-        // For a convex cost the candidates above hold the exact optimum of the strategy set
-        // with every constraint met; otherwise also try a ring of directions at full and
-        // half step.
+        // Otherwise the lexicographic choice over every candidate: meet the hard constraints;
+        // then the soft ones, or break them least; then least cost. Without any strategy
+        // meeting the hard constraints, break them least. The ring of directions at full and
+        // half step joins the candidates.
+        let mut pick = Pick::new(pa);
+        // Whether y keeps tau from q: the test `tau - |y - q| <= SLACK` of `violation`, with
+        // the square root only near the boundary.
+        let t = tau - SLACK;
+        let (t_lo, t_hi) = (t * t * (1.0 - 1e-12), t * t * (1.0 + 1e-12));
+        let meets = |y: Vec2, q: &Vec2| {
+            let d2 = (y - q).norm_squared();
+            d2 >= t_hi || (d2 > t_lo && tau - d2.sqrt() <= SLACK)
+        };
+        let consider = |pick: &mut Pick, y: Vec2, c: f64| {
+            match pick.best {
+                // Once a candidate meets every constraint, only a cheaper one that does too
+                // can replace it.
+                Some((_, 0.0, bc)) => {
+                    if c < bc && qs.iter().all(|q| meets(y, q)) {
+                        pick.best = Some((y, 0.0, c));
+                    }
+                }
+                // Once one meets the hard constraints, the least-bad one no longer matters:
+                // only candidates that meet them are compared.
+                Some(_) => {
+                    if qs[..hard].iter().all(|q| meets(y, q)) {
+                        let (vh, vs) = violation(y);
+                        pick.offer(y, vh, vs, c);
+                    }
+                }
+                None => {
+                    let (vh, vs) = violation(y);
+                    pick.offer(y, vh, vs, c);
+                }
+            }
+        };
+        for &(y, c) in &candidates {
+            consider(&mut pick, y, c);
+        }
+        scratch.candidates = candidates;
         let exact = h > 0.0 && !on_circle && pick.best.is_some_and(|(_, bv, _)| bv == 0.0);
         if !exact {
             let u = if gn > 1e-12 { -grad / gn } else { Vec2::x() };
@@ -490,7 +547,10 @@ impl<'a> Game<'a> {
             for &f in lengths {
                 for r in self.ring.iter() {
                     let dir = Vec2::new(u.x * r.x - u.y * r.y, u.x * r.y + u.y * r.x);
-                    consider(&mut pick, pa + dir * (pr.alpha * f));
+                    let y = pa + dir * (pr.alpha * f);
+                    if in_reach(y) {
+                        consider(&mut pick, y, cost(y));
+                    }
                 }
             }
         }
@@ -569,7 +629,7 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     // Initialise every strategy with a zero action: x = p.
     let mut x = game.p.clone();
     let mut next = x.clone();
-    let mut scratch = Vec::new();
+    let mut scratch = Scratch::default();
     let mut diag = GameDiagnostics {
         players: n as u32,
         obstacles: obs.obstacles.len() as u32,
@@ -636,7 +696,7 @@ pub fn constrained_step(
         ..obs.clone()
     };
     let game = Game::new(&single, &view);
-    let mut scratch = Vec::new();
+    let mut scratch = Scratch::default();
     let own = game.best_response(0, &game.p, &mut scratch);
     let diag = GameDiagnostics {
         players: 1,
@@ -707,5 +767,240 @@ mod tests {
         // Gradient is affine with slope 2h.
         let h = g.curvature(0);
         assert!((grad2 - grad - v2(0.3, -0.2) * (2.0 * h)).norm() < 1e-9);
+    }
+
+    // The best response as first written (before the candidate filters and the precomputed
+    // constraint lists): the optimised one must choose exactly the same strategy.
+    struct RefPick {
+        best: Option<(Vec2, f64, f64)>,
+        least_bad: (Vec2, f64, f64),
+    }
+
+    impl RefPick {
+        fn offer(&mut self, y: Vec2, vh: f64, vs: f64, c: f64) {
+            if vh <= SLACK {
+                let vs = if vs <= SLACK { 0.0 } else { vs };
+                if self
+                    .best
+                    .is_none_or(|(_, bv, bc)| vs < bv || (vs == bv && c < bc))
+                {
+                    self.best = Some((y, vs, c));
+                }
+            } else if vh < self.least_bad.1 || (vh == self.least_bad.1 && c < self.least_bad.2) {
+                self.least_bad = (y, vh, c);
+            }
+        }
+    }
+
+    fn reference_constraints(g: &Game, a: usize, x: &[Vec2], out: &mut Vec<Vec2>) -> usize {
+        out.clear();
+        let pa = g.p[a];
+        let reach = g.params.tau + g.params.alpha;
+        let r2 = reach * reach;
+        let near = |q: &Vec2| (q - pa).norm_squared() < r2;
+        out.extend(
+            (0..g.p.len())
+                .filter(|&b| b != a)
+                .map(|b| g.p[b])
+                .filter(near),
+        );
+        out.extend(
+            g.obstacles_of
+                .get(a)
+                .iter()
+                .map(|&k| g.obstacles[k])
+                .filter(near),
+        );
+        let hard = out.len();
+        if g.params.predictive_constraints {
+            out.extend(
+                (0..g.p.len())
+                    .filter(|&b| b != a && x[b] != g.p[b])
+                    .map(|b| x[b])
+                    .filter(near),
+            );
+        }
+        hard
+    }
+
+    fn reference_best_response(g: &Game, a: usize, x: &[Vec2]) -> Vec2 {
+        let scratch = &mut Vec::new();
+        let pr = g.params;
+        let pa = g.p[a];
+        let grad = g.gradient_at(a, pa, x);
+        let h = g.curvature(a);
+        let gn = grad.norm();
+        let step = if gn <= 1e-12 || !gn.is_finite() {
+            Vec2::zeros()
+        } else {
+            match pr.action {
+                ActionRule::Unit => grad * (-pr.alpha / gn),
+                ActionRule::Clamped => {
+                    if h > 0.0 && gn / (2.0 * h) <= pr.alpha {
+                        grad * (-1.0 / (2.0 * h))
+                    } else {
+                        grad * (-pr.alpha / gn)
+                    }
+                }
+            }
+        };
+        let preferred = pa + step;
+        let hard = reference_constraints(g, a, x, scratch);
+        let qs: &[Vec2] = scratch;
+        let tau = pr.tau;
+        // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
+        let violation = |y: Vec2| {
+            // tau minus the nearest distance of each kind (one square root each).
+            let nearest = |qs: &[Vec2]| {
+                qs.iter()
+                    .map(|q| (y - q).norm_squared())
+                    .fold(f64::INFINITY, f64::min)
+                    .sqrt()
+            };
+            (
+                (tau - nearest(&qs[..hard])).max(0.0),
+                (tau - nearest(&qs[hard..])).max(0.0),
+            )
+        };
+        let broken = qs
+            .iter()
+            .filter(|q| (preferred - *q).norm_squared() < (tau - SLACK) * (tau - SLACK))
+            .count() as u32;
+        if broken == 0 {
+            return preferred;
+        }
+        let cost = |y: Vec2| {
+            let d = y - pa;
+            grad.dot(&d) + h * d.norm_squared()
+        };
+        let on_circle = pr.action == ActionRule::Unit;
+        // Lexicographic choice: meet the hard constraints; then the soft ones, or break
+        // them least; then least cost. Without any strategy meeting the hard constraints,
+        // break them least.
+        let mut pick = RefPick {
+            best: None,
+            least_bad: (pa, f64::INFINITY, f64::INFINITY),
+        };
+        let consider = |pick: &mut RefPick, y: Vec2| {
+            if !crate::geom::finite(y) || (y - pa).norm() > pr.alpha * (1.0 + 1e-9) {
+                return;
+            }
+            let c = cost(y);
+            // A candidate that cannot beat a fully feasible best needs no constraint check.
+            if pick.best.is_some_and(|(_, bv, bc)| bv == 0.0 && c >= bc) {
+                return;
+            }
+            let (vh, vs) = violation(y);
+            pick.offer(y, vh, vs, c);
+        };
+        // Exact boundary candidates.
+        let optimum = if h > 0.0 && !on_circle {
+            pa - grad / (2.0 * h)
+        } else {
+            preferred
+        };
+        for (k, q) in qs.iter().enumerate() {
+            if !on_circle {
+                let u = optimum - q;
+                let n = u.norm();
+                let dir = if n > 1e-12 {
+                    u / n
+                } else {
+                    (pa - q).try_normalize(1e-12).unwrap_or(Vec2::x())
+                };
+                consider(&mut pick, q + dir * tau);
+                for q2 in &qs[k + 1..] {
+                    for y in circle_intersections(*q, tau, *q2, tau) {
+                        consider(&mut pick, y);
+                    }
+                }
+            }
+            for y in circle_intersections(pa, pr.alpha, *q, tau) {
+                consider(&mut pick, y);
+            }
+        }
+        consider(&mut pick, pa);
+        // For a convex cost the candidates above hold the exact optimum of the strategy set
+        // with every constraint met; otherwise also try a ring of directions at full and
+        // half step.
+        let exact = h > 0.0 && !on_circle && pick.best.is_some_and(|(_, bv, _)| bv == 0.0);
+        if !exact {
+            let u = if gn > 1e-12 { -grad / gn } else { Vec2::x() };
+            let lengths: &[f64] = if on_circle { &[1.0] } else { &[1.0, 0.5] };
+            for &f in lengths {
+                for r in g.ring.iter() {
+                    let dir = Vec2::new(u.x * r.x - u.y * r.y, u.x * r.y + u.y * r.x);
+                    consider(&mut pick, pa + dir * (pr.alpha * f));
+                }
+            }
+        }
+        let best = pick.best;
+        let least_bad = pick.least_bad;
+        match best {
+            Some((y, _, _)) => y,
+            None => least_bad.0,
+        }
+    }
+
+    #[test]
+    fn best_response_matches_the_reference_exactly() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut scratch = Scratch::default();
+        let mut checked = 0;
+        let mut constrained = 0;
+        for trial in 0..4000 {
+            let params = GameParams {
+                action: if trial % 5 == 4 {
+                    ActionRule::Unit
+                } else {
+                    ActionRule::Clamped
+                },
+                predictive_constraints: trial % 7 != 6,
+                beta3: if trial % 11 == 10 { 3.0 } else { 0.1 },
+                ..GameParams::default()
+            };
+            // Crowded games, so that constraints bind: players and obstacle points within
+            // about a metre of each other.
+            let mut pt = |s: f64| v2(rng.random_range(-s..s), rng.random_range(-s..s));
+            let players = 1 + (trial % 6);
+            let obs = Observation {
+                position: v2(0.0, 0.0),
+                neighbours: (0..players).map(|_| pt(1.0)).collect(),
+                obstacles: (0..trial % 4).map(|_| pt(1.0)).collect(),
+                goal: pt(10.0),
+                ..Default::default()
+            };
+            let game = Game::new(&params, &obs);
+            // Strategies: the positions, or positions moved by up to a step.
+            let x: Vec<Vec2> = game
+                .p
+                .iter()
+                .map(|p| {
+                    if trial % 3 == 0 {
+                        *p
+                    } else {
+                        p + pt(params.alpha)
+                    }
+                })
+                .collect();
+            for a in 0..game.p.len() {
+                let fast = game.best_response(a, &x, &mut scratch);
+                let reference = reference_best_response(&game, a, &x);
+                assert_eq!(
+                    (fast.strategy.x.to_bits(), fast.strategy.y.to_bits()),
+                    (reference.x.to_bits(), reference.y.to_bits()),
+                    "trial {trial}, player {a}: {fast:?} vs {reference:?}",
+                    fast = fast.strategy
+                );
+                checked += 1;
+                constrained += (fast.broken > 0) as u32;
+            }
+        }
+        // The trials exercise the constrained branch, not only free gradient steps.
+        assert!(
+            constrained > checked / 4,
+            "{constrained} of {checked} constrained"
+        );
     }
 }

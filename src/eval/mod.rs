@@ -424,7 +424,9 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     pool.install(|| {
         use rayon::prelude::*;
-        keys.par_iter().for_each(|(index, key)| {
+        // One task per run: rayon's default splitting hands out long stretches of runs that
+        // cannot be stolen once started, which left a core idle at the end.
+        keys.par_iter().with_max_len(1).for_each(|(index, key)| {
             let world = &worlds[key.world];
             let config = opts.plan.configs[key.config];
             match run_one(world, key.instance, config) {
