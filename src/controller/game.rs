@@ -146,6 +146,8 @@ struct Game<'a> {
     /// For each player, the centres of its hard constraints that a strategy in its step
     /// disk could break (see [`Game::constraints`]).
     hard: Lists<Vec2>,
+    /// For each player, the players whose strategies may become its soft constraints.
+    soft_from: Lists,
     /// Each player's curvature h_a (see [`Game::curvature`]).
     curvatures: Vec<f64>,
     /// Unit directions of the fallback ring, relative to the descent direction.
@@ -204,8 +206,13 @@ impl<T> Lists<T> {
         }
     }
 
-    fn push(&mut self, list: impl IntoIterator<Item = T>) {
-        self.items.extend(list);
+    /// Adds an item to the list being built.
+    fn add(&mut self, item: T) {
+        self.items.push(item);
+    }
+
+    /// Ends the list being built: it becomes the next player's.
+    fn close(&mut self) {
         self.ends.push(self.items.len());
     }
 
@@ -261,34 +268,51 @@ impl<'a> Game<'a> {
         p.extend_from_slice(&obs.neighbours);
         let s2 = params.sensing_distance * params.sensing_distance;
         let n = p.len();
-        let mut neighbours = Lists::with_capacity(n, n * n);
-        let mut obstacles_of = Lists::with_capacity(n, n * obs.obstacles.len());
-        for a in 0..n {
-            if a == 0 {
-                // Robot i plays against everything it sensed.
-                neighbours.push(1..n);
-                obstacles_of.push(0..obs.obstacles.len());
-            } else {
-                neighbours.push((0..n).filter(|&b| b != a && (p[a] - p[b]).norm_squared() <= s2));
-                obstacles_of.push(
-                    (0..obs.obstacles.len())
-                        .filter(|&k| (p[a] - obs.obstacles[k]).norm_squared() <= s2),
-                );
-            }
-        }
+        let m = obs.obstacles.len();
         let reach = params.tau + params.alpha;
         let r2 = reach * reach;
+        // A strategy stays within alpha of its player's position (up to rounding, hence the
+        // second alpha), so only players this near can have strategies within reach of a's.
+        let far = reach + 2.0 * params.alpha;
+        let f2 = far * far;
+        let mut neighbours = Lists::with_capacity(n, n * n);
+        let mut obstacles_of = Lists::with_capacity(n, n * m);
         let mut hard = Lists::with_capacity(n, 4 * n);
+        let mut soft_from = Lists::with_capacity(n, 4 * n);
+        // One pass per player: its neighbours in the game (robot i plays against everything
+        // it sensed), the hard constraints a strategy in its step disk could break (the
+        // other players' positions, then its obstacle points), and the players whose
+        // strategies may become soft constraints.
         for a in 0..n {
             let pa = p[a];
-            let near = |q: &Vec2| (q - pa).norm_squared() < r2;
-            let others = (0..n).filter(|&b| b != a).map(|b| p[b]).filter(near);
-            let points = obstacles_of
-                .get(a)
-                .iter()
-                .map(|&k| obs.obstacles[k])
-                .filter(near);
-            hard.push(others.chain(points));
+            for (b, &pb) in p.iter().enumerate() {
+                if b == a {
+                    continue;
+                }
+                let d2 = (pb - pa).norm_squared();
+                if a == 0 || d2 <= s2 {
+                    neighbours.add(b);
+                }
+                if d2 < r2 {
+                    hard.add(pb);
+                }
+                if d2 < f2 {
+                    soft_from.add(b);
+                }
+            }
+            for (k, &o) in obs.obstacles.iter().enumerate() {
+                let d2 = (o - pa).norm_squared();
+                if a == 0 || d2 <= s2 {
+                    obstacles_of.add(k);
+                    if d2 < r2 {
+                        hard.add(o);
+                    }
+                }
+            }
+            neighbours.close();
+            obstacles_of.close();
+            hard.close();
+            soft_from.close();
         }
         let curvatures = (0..n)
             .map(|a| {
@@ -325,6 +349,7 @@ impl<'a> Game<'a> {
             neighbours,
             obstacles_of,
             hard,
+            soft_from,
             curvatures,
             ring,
         }
@@ -386,9 +411,11 @@ impl<'a> Game<'a> {
             let reach = self.params.tau + self.params.alpha;
             let r2 = reach * reach;
             out.extend(
-                (0..self.p.len())
-                    .filter(|&b| b != a && x[b] != self.p[b])
-                    .map(|b| x[b])
+                self.soft_from
+                    .get(a)
+                    .iter()
+                    .filter(|&&b| x[b] != self.p[b])
+                    .map(|&b| x[b])
                     .filter(|q| (q - pa).norm_squared() < r2),
             );
         }
