@@ -198,12 +198,19 @@ struct Lists<T = usize> {
     ends: Vec<usize>,
 }
 
-impl<T> Lists<T> {
-    fn with_capacity(players: usize, items: usize) -> Self {
+impl<T> Default for Lists<T> {
+    fn default() -> Self {
         Self {
-            items: Vec::with_capacity(items),
-            ends: Vec::with_capacity(players),
+            items: Vec::new(),
+            ends: Vec::new(),
         }
+    }
+}
+
+impl<T> Lists<T> {
+    fn clear(&mut self) {
+        self.items.clear();
+        self.ends.clear();
     }
 
     /// Adds an item to the list being built.
@@ -244,6 +251,44 @@ fn ring(k: u32) -> std::sync::Arc<[Vec2]> {
     })
 }
 
+/// The allocations of a [`Game`], kept per thread for the next game (a control step builds
+/// one game per robot).
+#[derive(Default)]
+struct GameBuffers {
+    p: Vec<Vec2>,
+    goals: Vec<Vec2>,
+    curvatures: Vec<f64>,
+    neighbours: Lists,
+    obstacles_of: Lists,
+    hard: Lists<Vec2>,
+    soft_from: Lists,
+}
+
+thread_local! {
+    static POOL: std::cell::RefCell<Vec<GameBuffers>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+impl Drop for Game<'_> {
+    fn drop(&mut self) {
+        let buffers = GameBuffers {
+            p: std::mem::take(&mut self.p),
+            goals: std::mem::take(&mut self.goals),
+            curvatures: std::mem::take(&mut self.curvatures),
+            neighbours: std::mem::take(&mut self.neighbours),
+            obstacles_of: std::mem::take(&mut self.obstacles_of),
+            hard: std::mem::take(&mut self.hard),
+            soft_from: std::mem::take(&mut self.soft_from),
+        };
+        // A few games at most are alive at once on a thread.
+        POOL.with(|pool| {
+            let mut pool = pool.borrow_mut();
+            if pool.len() < 4 {
+                pool.push(buffers);
+            }
+        });
+    }
+}
+
 /// Buffers of the best responses, reused across players and iterations.
 #[derive(Default)]
 struct Scratch {
@@ -263,22 +308,34 @@ struct Response {
 
 impl<'a> Game<'a> {
     fn new(params: &'a GameParams, obs: &'a Observation) -> Self {
-        let mut p = Vec::with_capacity(obs.neighbours.len() + 1);
+        let GameBuffers {
+            mut p,
+            mut goals,
+            mut curvatures,
+            mut neighbours,
+            mut obstacles_of,
+            mut hard,
+            mut soft_from,
+        } = POOL
+            .with(|pool| pool.borrow_mut().pop())
+            .unwrap_or_default();
+        p.clear();
+        goals.clear();
+        curvatures.clear();
+        neighbours.clear();
+        obstacles_of.clear();
+        hard.clear();
+        soft_from.clear();
         p.push(obs.position);
         p.extend_from_slice(&obs.neighbours);
         let s2 = params.sensing_distance * params.sensing_distance;
         let n = p.len();
-        let m = obs.obstacles.len();
         let reach = params.tau + params.alpha;
         let r2 = reach * reach;
         // A strategy stays within alpha of its player's position (up to rounding, hence the
         // second alpha), so only players this near can have strategies within reach of a's.
         let far = reach + 2.0 * params.alpha;
         let f2 = far * far;
-        let mut neighbours = Lists::with_capacity(n, n * n);
-        let mut obstacles_of = Lists::with_capacity(n, n * m);
-        let mut hard = Lists::with_capacity(n, 4 * n);
-        let mut soft_from = Lists::with_capacity(n, 4 * n);
         // One pass per player: its neighbours in the game (robot i plays against everything
         // it sensed), the hard constraints a strategy in its step disk could break (the
         // other players' positions, then its obstacle points), and the players whose
@@ -314,33 +371,29 @@ impl<'a> Game<'a> {
             hard.close();
             soft_from.close();
         }
-        let curvatures = (0..n)
-            .map(|a| {
-                params.beta1 + params.beta2 * neighbours.get(a).len() as f64
-                    - params.beta3 * obstacles_of.get(a).len() as f64
-            })
-            .collect();
+        curvatures.extend((0..n).map(|a| {
+            params.beta1 + params.beta2 * neighbours.get(a).len() as f64
+                - params.beta3 * obstacles_of.get(a).len() as f64
+        }));
         let ring = ring(params.candidate_directions);
-        let goals = (0..n)
-            .map(|a| {
-                if a == 0 || obs.neighbour_goals.len() != n - 1 {
-                    // The robot itself, or a team goal (neighbour goals not given).
-                    return obs.goal;
+        goals.extend((0..n).map(|a| {
+            if a == 0 || obs.neighbour_goals.len() != n - 1 {
+                // The robot itself, or a team goal (neighbour goals not given).
+                return obs.goal;
+            }
+            match params.neighbour_goals {
+                NeighbourGoals::Own => obs.goal,
+                NeighbourGoals::Known => obs.neighbour_goals[a - 1],
+                NeighbourGoals::Velocity => {
+                    let v = obs
+                        .neighbour_velocities
+                        .get(a - 1)
+                        .copied()
+                        .unwrap_or_default();
+                    p[a] + v * VELOCITY_GOAL_HORIZON
                 }
-                match params.neighbour_goals {
-                    NeighbourGoals::Own => obs.goal,
-                    NeighbourGoals::Known => obs.neighbour_goals[a - 1],
-                    NeighbourGoals::Velocity => {
-                        let v = obs
-                            .neighbour_velocities
-                            .get(a - 1)
-                            .copied()
-                            .unwrap_or_default();
-                        p[a] + v * VELOCITY_GOAL_HORIZON
-                    }
-                }
-            })
-            .collect();
+            }
+        }));
         Self {
             params,
             goals,
@@ -653,10 +706,12 @@ fn circle_intersections(c1: Vec2, r1: f64, c2: Vec2, r2: f64) -> impl Iterator<I
 pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, GameDiagnostics) {
     let game = Game::new(params, obs);
     let n = game.p.len();
+    let (mut x, mut next, mut scratch) = SOLVE.with(|s| s.take());
     // Initialise every strategy with a zero action: x = p.
-    let mut x = game.p.clone();
-    let mut next = x.clone();
-    let mut scratch = Scratch::default();
+    x.clear();
+    x.extend_from_slice(&game.p);
+    next.clear();
+    next.extend_from_slice(&game.p);
     let mut diag = GameDiagnostics {
         players: n as u32,
         obstacles: obs.obstacles.len() as u32,
@@ -698,7 +753,15 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     diag.nash_residual = game.residual(&x);
     diag.cost_terms = game.cost_terms(0, x[0], &x);
     diag.estimates = x[1..].to_vec();
-    (x[0], diag)
+    let own = x[0];
+    SOLVE.with(|s| s.set((x, next, scratch)));
+    (own, diag)
+}
+
+thread_local! {
+    /// The iterates and best-response buffers of [`solve`], kept for the next game.
+    static SOLVE: std::cell::Cell<(Vec<Vec2>, Vec<Vec2>, Scratch)> =
+        std::cell::Cell::new(Default::default());
 }
 
 /// The feasible strategy nearest to `target` in the game's strategy set: the step disk of
