@@ -308,6 +308,11 @@ struct Response {
 
 impl<'a> Game<'a> {
     fn new(params: &'a GameParams, obs: &'a Observation) -> Self {
+        Self::with_goal(params, obs, obs.goal)
+    }
+
+    /// The game of `obs` with `goal` in place of the robot's goal.
+    fn with_goal(params: &'a GameParams, obs: &'a Observation, goal: Vec2) -> Self {
         let GameBuffers {
             mut p,
             mut goals,
@@ -379,10 +384,10 @@ impl<'a> Game<'a> {
         goals.extend((0..n).map(|a| {
             if a == 0 || obs.neighbour_goals.len() != n - 1 {
                 // The robot itself, or a team goal (neighbour goals not given).
-                return obs.goal;
+                return goal;
             }
             match params.neighbour_goals {
-                NeighbourGoals::Own => obs.goal,
+                NeighbourGoals::Own => goal,
                 NeighbourGoals::Known => obs.neighbour_goals[a - 1],
                 NeighbourGoals::Velocity => {
                     let v = obs
@@ -781,11 +786,7 @@ pub fn constrained_step(
         action: ActionRule::Clamped,
         ..params.clone()
     };
-    let view = Observation {
-        goal: target,
-        ..obs.clone()
-    };
-    let game = Game::new(&single, &view);
+    let game = Game::with_goal(&single, obs, target);
     let mut scratch = Scratch::default();
     let own = game.best_response(0, &game.p, &mut scratch);
     let diag = GameDiagnostics {
