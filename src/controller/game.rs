@@ -514,19 +514,17 @@ impl<'a> Game<'a> {
         let qs: &[Vec2] = &scratch.constraints;
         let tau = pr.tau;
         // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
-        let violation = |y: Vec2| {
-            // tau minus the nearest distance of each kind (one square root each).
-            let nearest = |qs: &[Vec2]| {
-                qs.iter()
-                    .map(|q| (y - q).norm_squared())
-                    .fold(f64::INFINITY, f64::min)
-                    .sqrt()
-            };
-            (
-                (tau - nearest(&qs[..hard])).max(0.0),
-                (tau - nearest(&qs[hard..])).max(0.0),
-            )
+        // tau minus the nearest distance among `qs` (one square root), at least 0.
+        let inside = |y: Vec2, qs: &[Vec2]| {
+            let nearest = qs
+                .iter()
+                .map(|q| (y - q).norm_squared())
+                .fold(f64::INFINITY, f64::min)
+                .sqrt();
+            (tau - nearest).max(0.0)
         };
+        let violation = |y: Vec2| (inside(y, &qs[..hard]), inside(y, &qs[hard..]));
+        let soft_violation = |y: Vec2| inside(y, &qs[hard..]);
         let broken = qs
             .iter()
             .filter(|q| (preferred - *q).norm_squared() < (tau - SLACK) * (tau - SLACK))
@@ -611,8 +609,7 @@ impl<'a> Game<'a> {
                 // only candidates that meet them are compared.
                 Some(_) => {
                     if qs[..hard].iter().all(|q| meets(y, q)) {
-                        let (vh, vs) = violation(y);
-                        pick.offer(y, vh, vs, c);
+                        pick.offer(y, 0.0, soft_violation(y), c);
                     }
                 }
                 None => {
