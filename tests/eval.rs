@@ -542,3 +542,41 @@ fn sensor_noise_is_reproducible_and_scales_with_distance() {
         assert!((sd / (0.1 * d) - 1.0).abs() < 0.1, "neighbour {k}: sd {sd}");
     }
 }
+
+#[test]
+fn paper_flag_runs_the_papers_configurations_without_orca() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = small_world(dir.path());
+    let out = dir.path().join("paper");
+    let w = world.to_str().unwrap();
+    gamenav(&[
+        "eval",
+        "--paper",
+        "--worlds",
+        w,
+        "--runs",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let plan = std::fs::read_to_string(out.join("plan.txt")).unwrap();
+    let configs: Vec<&str> = plan.lines().filter(|l| l.starts_with("config ")).collect();
+    assert_eq!(
+        configs,
+        [
+            "config game 0",
+            "config game 0.1",
+            "config game-no-cohesion 0",
+            "config game-no-obstacle 0",
+            "config greedy 0",
+            "config random 0",
+        ]
+    );
+    assert_eq!(read_runs(&out.join("runs.csv")).len(), 6);
+    // --paper fixes the methods and noise: combining it with them is a usage error.
+    let both = Command::new(env!("CARGO_BIN_EXE_gamenav"))
+        .args(["eval", "--paper", "--methods", "orca", "--worlds", w])
+        .output()
+        .unwrap();
+    assert_eq!(both.status.code(), Some(2));
+}
