@@ -331,6 +331,7 @@ pub const EIGEN_MAX_ITERATIONS: u32 = 5000;
 #[derive(Debug, Default)]
 struct Connectivity {
     fiedler: Vec<f64>,
+    work: LobpcgWork,
     last_iterations: u32,
 }
 
@@ -368,7 +369,18 @@ impl Neighbours {
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    // Eight partial sums: the additions overlap and vectorise (one running sum is bound by
+    // the latency of each addition).
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// Removes the mean (the component along the constant vector).
@@ -400,7 +412,7 @@ impl Connectivity {
         if self.fiedler.len() != n {
             self.fiedler = long_axis_coordinate(positions);
         }
-        let (theta, iterations) = lobpcg_lambda2(graph, &mut self.fiedler);
+        let (theta, iterations) = lobpcg_lambda2(graph, &mut self.fiedler, &mut self.work);
         self.last_iterations = iterations;
         theta.max(0.0)
     }
@@ -431,99 +443,145 @@ fn ripple(i: usize) -> f64 {
     ((i as f64) * 0.618_033_988_75).fract()
 }
 
+/// The vectors of [`lobpcg_lambda2`], kept from frame to frame (no allocation per
+/// iteration).
+#[derive(Debug, Default)]
+struct LobpcgWork {
+    inv_degree: Vec<f64>,
+    lx: Vec<f64>,
+    w: Vec<f64>,
+    lw: Vec<f64>,
+    p: Vec<f64>,
+    lp: Vec<f64>,
+}
+
 /// LOBPCG for the smallest eigenvalue of L on the complement of the constant vector, from
 /// (and into) `x`. Returns (lambda, iterations).
-fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>) -> (f64, u32) {
+///
+/// Every iteration: the preconditioned residual w (Jacobi), made orthonormal to x; the
+/// previous direction p, made orthonormal to x and w; one sparse product L w (L p and L x
+/// follow from the recurrences); the 3 x 3 Rayleigh-Ritz problem on [x, w, p]. The vector
+/// work is fused into a few passes.
+fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -> (f64, u32) {
     let n = graph.len();
-    let inv_degree: Vec<f64> = (0..n).map(|i| 1.0 / graph.degree(i).max(1.0)).collect();
-    let normalise = |v: &mut [f64]| {
-        let norm = dot(v, v).sqrt();
-        v.iter_mut().for_each(|a| *a /= norm);
-    };
+    let LobpcgWork {
+        inv_degree,
+        lx,
+        w,
+        lw,
+        p,
+        lp,
+    } = work;
+    inv_degree.clear();
+    inv_degree.extend((0..n).map(|i| 1.0 / graph.degree(i).max(1.0)));
+    for v in [&mut *lx, &mut *w, &mut *lw, &mut *p, &mut *lp] {
+        v.clear();
+        v.resize(n, 0.0);
+    }
     deflate(x);
     let norm = dot(x, x).sqrt();
     if norm == 0.0 || !norm.is_finite() {
         *x = (0..n).map(ripple).collect();
         deflate(x);
     }
-    normalise(x);
-    let mut lx = vec![0.0; n];
-    graph.apply(x, &mut lx);
-    let mut theta = dot(x, &lx);
-    // The search direction and its L-product (none at the first iteration).
-    let mut p: Option<(Vec<f64>, Vec<f64>)> = None;
+    let norm = dot(x, x).sqrt();
+    x.iter_mut().for_each(|a| *a /= norm);
+    // Every vector is exactly n long (so the loops below need no bounds checks).
+    let (x, lx, w, lw, p, lp, inv_degree) = (
+        &mut x[..n],
+        &mut lx[..n],
+        &mut w[..n],
+        &mut lw[..n],
+        &mut p[..n],
+        &mut lp[..n],
+        &inv_degree[..n],
+    );
+    graph.apply(x, lx);
+    let mut theta = dot(x, lx);
+    // Whether p holds a direction (not at the first iteration, nor after a breakdown).
+    let mut have_p = false;
     let mut iterations = 0;
     while iterations < EIGEN_MAX_ITERATIONS {
         if iterations % 64 == 63 {
-            // Refresh L x: the updates below accumulate rounding.
-            graph.apply(x, &mut lx);
-            theta = dot(x, &lx);
+            // Refresh L x: the recurrences accumulate rounding.
+            graph.apply(x, lx);
+            theta = dot(x, lx);
         }
-        let mut w: Vec<f64> = (0..n).map(|i| lx[i] - theta * x[i]).collect();
-        if dot(&w, &w).sqrt() <= EIGEN_TOLERANCE * theta.abs() {
+        // Residual r = L x - theta x (into w), its norm.
+        for i in 0..n {
+            w[i] = lx[i] - theta * x[i];
+        }
+        if dot(w, w).sqrt() <= EIGEN_TOLERANCE * theta.abs() {
             break;
         }
         iterations += 1;
-        w.iter_mut().zip(&inv_degree).for_each(|(a, d)| *a *= d);
-        deflate(&mut w);
-        // Orthonormal basis [x, w, p] (Gram-Schmidt, twice), with the L-products alongside:
-        // one sparse product per iteration, for w.
-        let mut basis: Vec<(Vec<f64>, Vec<f64>)> = vec![(x.clone(), lx.clone())];
-        let add =
-            |mut v: Vec<f64>, mut lv: Option<Vec<f64>>, basis: &mut Vec<(Vec<f64>, Vec<f64>)>| {
-                let before = dot(&v, &v).sqrt();
-                // Gram-Schmidt, repeated only when it cancelled most of v ("twice is enough").
-                let mut norm = before;
-                for pass in 0..2 {
-                    let last = norm;
-                    for (q, lq) in basis.iter() {
-                        let c = dot(q, &v);
-                        v.iter_mut().zip(q).for_each(|(a, b)| *a -= c * b);
-                        if let Some(lv) = lv.as_mut() {
-                            lv.iter_mut()
-                                .zip(lq)
-                                .for_each(|(a, b): (&mut f64, &f64)| *a -= c * b);
-                        }
-                    }
-                    norm = dot(&v, &v).sqrt();
-                    if pass == 0 && norm > 0.5 * last {
-                        break;
-                    }
-                }
-                let after = norm;
-                if after == 0.0 || after <= 1e-10 * before {
-                    return;
-                }
-                v.iter_mut().for_each(|a| *a /= after);
-                let lv = match lv {
-                    Some(mut lv) => {
-                        lv.iter_mut().for_each(|a| *a /= after);
-                        lv
-                    }
-                    None => {
-                        let mut lv = vec![0.0; v.len()];
-                        graph.apply(&v, &mut lv);
-                        lv
-                    }
-                };
-                basis.push((v, lv));
-            };
-        add(w, None, &mut basis);
-        if let Some((pv, lpv)) = p.take() {
-            add(pv, Some(lpv), &mut basis);
+        // w = D^-1 r, off the constant vector, then orthogonal to x (Gram-Schmidt, repeated
+        // when it cancelled most of w), normalised.
+        for i in 0..n {
+            w[i] *= inv_degree[i];
         }
-        let m = basis.len();
-        let mut a = nalgebra::DMatrix::zeros(m, m);
-        for i in 0..m {
-            for j in i..m {
-                let v = if i == j {
-                    dot(&basis[i].0, &basis[i].1)
-                } else {
-                    0.5 * (dot(&basis[i].0, &basis[j].1) + dot(&basis[j].0, &basis[i].1))
-                };
-                a[(i, j)] = v;
-                a[(j, i)] = v;
+        deflate(w);
+        let mut norm = dot(w, w).sqrt();
+        let before = norm;
+        for pass in 0..2 {
+            let last = norm;
+            let c = dot(x, w);
+            for i in 0..n {
+                w[i] -= c * x[i];
             }
+            norm = dot(w, w).sqrt();
+            if pass == 0 && norm > 0.5 * last {
+                break;
+            }
+        }
+        if norm == 0.0 || norm <= 1e-10 * before {
+            break;
+        }
+        let scale = 1.0 / norm;
+        w.iter_mut().for_each(|a| *a *= scale);
+        graph.apply(w, lw);
+        // p orthonormal to x and w, with L p alongside.
+        if have_p {
+            let mut norm = dot(p, p).sqrt();
+            let before = norm;
+            for pass in 0..2 {
+                let last = norm;
+                let (cx, cw) = (dot(x, p), dot(w, p));
+                for i in 0..n {
+                    p[i] -= cx * x[i] + cw * w[i];
+                    lp[i] -= cx * lx[i] + cw * lw[i];
+                }
+                norm = dot(p, p).sqrt();
+                if pass == 0 && norm > 0.5 * last {
+                    break;
+                }
+            }
+            if norm == 0.0 || norm <= 1e-10 * before {
+                have_p = false;
+            } else {
+                let scale = 1.0 / norm;
+                for i in 0..n {
+                    p[i] *= scale;
+                    lp[i] *= scale;
+                }
+            }
+        }
+        // The Rayleigh-Ritz problem on [x, w, p] (symmetrised).
+        let m = if have_p { 3 } else { 2 };
+        let mut a = nalgebra::DMatrix::zeros(m, m);
+        a[(0, 0)] = theta;
+        a[(1, 1)] = dot(w, lw);
+        let xw = 0.5 * (dot(x, lw) + dot(w, lx));
+        a[(0, 1)] = xw;
+        a[(1, 0)] = xw;
+        if have_p {
+            a[(2, 2)] = dot(p, lp);
+            let xp = 0.5 * (dot(x, lp) + dot(p, lx));
+            let wp = 0.5 * (dot(w, lp) + dot(p, lw));
+            a[(0, 2)] = xp;
+            a[(2, 0)] = xp;
+            a[(1, 2)] = wp;
+            a[(2, 1)] = wp;
         }
         let eig = nalgebra::SymmetricEigen::new(a);
         let k = (0..m)
@@ -531,23 +589,21 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>) -> (f64, u32) {
             .expect("non-empty basis");
         let c = eig.eigenvectors.column(k);
         theta = eig.eigenvalues[k];
-        // New x = basis c; new p = its part outside the old x.
-        let mut pv = vec![0.0; n];
-        let mut lpv = vec![0.0; n];
-        for (idx, (q, lq)) in basis.iter().enumerate().skip(1) {
-            let ci = c[idx];
-            pv.iter_mut().zip(q).for_each(|(a, b)| *a += ci * b);
-            lpv.iter_mut().zip(lq).for_each(|(a, b)| *a += ci * b);
-        }
-        let (x0, lx0) = &basis[0];
+        // New p = c1 w + c2 p (the part of the new x outside the old one); new x = c0 x + p;
+        // the L-products alike.
+        let (c0, c1, c2) = (c[0], c[1], if have_p { c[2] } else { 0.0 });
         for i in 0..n {
-            x[i] = c[0] * x0[i] + pv[i];
-            lx[i] = c[0] * lx0[i] + lpv[i];
+            p[i] = c1 * w[i] + c2 * p[i];
+            lp[i] = c1 * lw[i] + c2 * lp[i];
+            x[i] = c0 * x[i] + p[i];
+            lx[i] = c0 * lx[i] + lp[i];
         }
-        let norm = dot(x, x).sqrt();
-        lx.iter_mut().for_each(|v| *v /= norm);
-        normalise(x);
-        p = Some((pv, lpv));
+        have_p = true;
+        let scale = 1.0 / dot(x, x).sqrt();
+        for i in 0..n {
+            x[i] *= scale;
+            lx[i] *= scale;
+        }
     }
     (theta, iterations)
 }
