@@ -6,6 +6,7 @@
 //! each control step: [`sensing`] -> [`controller`] -> [`physics`] -> [`metrics`] ->
 //! observers ([`record::Recorder`], [`summary::Summary`]).
 
+mod amg;
 pub mod bench;
 pub mod controller;
 pub mod eval;

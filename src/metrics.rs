@@ -463,6 +463,25 @@ struct LobpcgWork {
 /// follow from the recurrences); the 3 x 3 Rayleigh-Ritz problem on [x, w, p]. The vector
 /// work is fused into a few passes.
 fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -> (f64, u32) {
+    lobpcg_lambda2_with(graph, x, work, graph.len() >= MULTIGRID_FROM)
+}
+
+/// Team size from which the sparse solver's preconditioner is the aggregation multigrid
+/// V-cycle of L + sigma I (see [`crate::amg`]) instead of the diagonal (Jacobi). Cold, the
+/// multigrid one needs 4 to 12 times fewer iterations from 300 robots up
+/// (`cargo test --release --lib lambda2_preconditioners -- --nocapture`); warm-started from
+/// the previous frame, Jacobi needs about 14 at 1,000 robots, and building the hierarchy
+/// every frame does not pay there (bench at 1,000 robots: full RTF 39.2 with Jacobi, 34.5
+/// with multigrid); at 10,000 it cuts 234 iterations a frame to 26.
+pub const MULTIGRID_FROM: usize = 1500;
+
+/// [`lobpcg_lambda2`] with the multigrid preconditioner or the Jacobi one.
+fn lobpcg_lambda2_with(
+    graph: &Neighbours,
+    x: &mut Vec<f64>,
+    work: &mut LobpcgWork,
+    multigrid: bool,
+) -> (f64, u32) {
     let n = graph.len();
     let LobpcgWork {
         inv_degree,
@@ -498,6 +517,15 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -
     );
     graph.apply(x, lx);
     let mut theta = dot(x, lx);
+    // The multigrid hierarchy of L + sigma I, sigma a tenth of the start's Rayleigh quotient
+    // (the previous frame's lambda2 when warm): below lambda2, so the low modes are
+    // approximated well, yet positive.
+    let mut amg = if multigrid {
+        let sigma = (0.1 * theta).max(1e-9);
+        crate::amg::Amg::new(n, |i| graph.of(i), sigma)
+    } else {
+        None
+    };
     // Whether p holds a direction (not at the first iteration, nor after a breakdown).
     let mut have_p = false;
     let mut iterations = 0;
@@ -515,10 +543,18 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -
             break;
         }
         iterations += 1;
-        // w = D^-1 r, off the constant vector, then orthogonal to x (Gram-Schmidt, repeated
-        // when it cancelled most of w), normalised.
-        for i in 0..n {
-            w[i] *= inv_degree[i];
+        // w = T r (T the preconditioner), off the constant vector, then orthogonal to x
+        // (Gram-Schmidt, repeated when it cancelled most of w), normalised.
+        match amg.as_mut() {
+            Some(amg) => {
+                lw.copy_from_slice(w);
+                amg.apply(lw, w);
+            }
+            None => {
+                for i in 0..n {
+                    w[i] *= inv_degree[i];
+                }
+            }
         }
         deflate(w);
         let mut norm = dot(w, w).sqrt();
@@ -779,6 +815,42 @@ mod tests {
                     0.1 + rng.random_range(-0.01..0.01),
                     rng.random_range(-0.01..0.01),
                 );
+            }
+        }
+    }
+
+    /// The multigrid preconditioner against the Jacobi one (and, at 300 robots, the dense
+    /// answer): the same lambda2, in far fewer iterations; where the switch-over size comes
+    /// from (`cargo test --release --lib lambda2_preconditioners -- --nocapture`).
+    #[test]
+    fn lambda2_preconditioners() {
+        use rand::SeedableRng;
+        use std::time::Instant;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for n in [300, 1000, 1500, 3000, 10000] {
+            let team = random_team(&mut rng, n, 1.5);
+            let graph = Neighbours::new(&team, 2.3);
+            assert!(graph.connected());
+            let mut results = Vec::new();
+            for multigrid in [false, true] {
+                let mut x = long_axis_coordinate(&team);
+                let t = Instant::now();
+                let (l, it) =
+                    lobpcg_lambda2_with(&graph, &mut x, &mut LobpcgWork::default(), multigrid);
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                println!("n {n}: multigrid {multigrid}: {it} iterations, {ms:.2} ms, {l:.9e}");
+                assert!(it < EIGEN_MAX_ITERATIONS, "n {n}: no convergence");
+                results.push((l, it));
+            }
+            let ((jacobi, jit), (mg, mgit)) = (results[0], results[1]);
+            assert!(
+                (mg - jacobi).abs() < 1e-6 * jacobi,
+                "n {n}: {mg} vs {jacobi}"
+            );
+            assert!(mgit * 3 < jit, "n {n}: {mgit} vs {jit} iterations");
+            if n == 300 {
+                let dense = algebraic_connectivity_dense(&team, 2.3);
+                assert!((mg - dense).abs() < 1e-6 * dense, "{mg} vs dense {dense}");
             }
         }
     }
