@@ -224,12 +224,14 @@ fn full(
     steps: u64,
     recording: Option<&Path>,
 ) -> anyhow::Result<(f64, Counter)> {
+    // The swarm recording: what `run --no-internals` writes (the game's internals are a
+    // debugging aid, on by default for `run` up to 100 robots, and far larger).
+    let options = crate::record::RecordOptions {
+        internals: false,
+        ..crate::record::RecordOptions::for_team(world.robot_count())
+    };
     let mut recorder = match recording {
-        Some(path) => Some(crate::record::Recorder::create(
-            path,
-            world,
-            &crate::record::RecordOptions::for_team(world.robot_count()),
-        )?),
+        Some(path) => Some(crate::record::Recorder::create(path, world, &options)?),
         None => None,
     };
     let mut sim = Simulation::with(world.clone(), method, 0.0);

@@ -87,6 +87,9 @@ pub struct Simulation {
     meter: metrics::Meter,
     /// Every robot's neighbours within sensing distance at the current positions.
     neighbours: sensing::Neighbours,
+    /// The decisions of the next step, already made on the current snapshot (large teams
+    /// make them while the frame's metrics are measured).
+    pending: Option<Vec<Decision>>,
 }
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
@@ -125,6 +128,58 @@ pub fn add_sensor_noise(obs: &mut Observation, noise: f64, rng: &mut ChaCha8Rng)
     }
 }
 
+/// What the robots' decisions at one step read: the snapshot and the run's streams.
+struct Snapshot<'a> {
+    world: &'a World,
+    controller: &'a dyn Controller,
+    positions: &'a [Vec2],
+    velocities: &'a [Vec2],
+    neighbours: &'a sensing::Neighbours,
+    step: u64,
+    noise: f64,
+    noise_seed: u64,
+    controller_seed: u64,
+    goal: Vec2,
+}
+
+impl Snapshot<'_> {
+    /// Every robot senses and decides.
+    fn decide_all(&self) -> Vec<Decision> {
+        let w = self.world;
+        let decide = |i: usize| {
+            let mut obs = sensing::observe(
+                self.positions,
+                self.velocities,
+                self.neighbours.of(i),
+                &w.obstacles,
+                i,
+                self.goal,
+                w.goal.per_robot(),
+                w.game.sensing_distance,
+            );
+            if self.noise > 0.0 {
+                add_sensor_noise(
+                    &mut obs,
+                    self.noise,
+                    &mut step_rng(self.noise_seed, self.step, i),
+                );
+            }
+            self.controller
+                .decide(&obs, &mut step_rng(self.controller_seed, self.step, i))
+        };
+        let n = self.positions.len();
+        // The games of a step are independent given the snapshot: solve them in parallel on
+        // large teams (each robot's draws depend only on (step, robot), so the result is the
+        // same for any number of threads).
+        if n >= PARALLEL_GAMES_FROM {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().map(decide).collect()
+        } else {
+            (0..n).map(decide).collect()
+        }
+    }
+}
+
 impl Simulation {
     /// Builds the physics of `world` with the world's own method and no sensor noise.
     pub fn new(world: World) -> Self {
@@ -157,8 +212,9 @@ impl Simulation {
             metrics: Metrics::default(),
             meter: metrics::Meter::new(),
             neighbours: sensing::Neighbours::default(),
+            pending: None,
         };
-        sim.metrics = sim.measure();
+        sim.measure_frame();
         sim
     }
 
@@ -186,22 +242,62 @@ impl Simulation {
         self.world.goal.at(self.time())
     }
 
-    /// Indexes the current positions' neighbours and measures the frame.
-    fn measure(&mut self) -> Metrics {
+    /// Indexes the current positions' neighbours and measures the frame. On large teams the
+    /// next step's games are solved at the same time (both only read the snapshot): the
+    /// sparse lambda2 solver is sequential, the games fill the other cores.
+    fn measure_frame(&mut self) {
         self.neighbours =
             sensing::Neighbours::new(&self.positions, self.world.game.sensing_distance);
         let (goal, goal_final) = self.goal_now();
-        self.meter.measure(
-            &self.positions,
-            &self.neighbours,
-            &self.velocities,
-            self.world.team.radius,
-            &self.world.obstacles,
-            goal,
-            self.world.goal.per_robot(),
-            goal_final,
-            self.world.reach_threshold,
-        )
+        let Self {
+            world,
+            controller,
+            meter,
+            positions,
+            velocities,
+            neighbours,
+            step,
+            noise,
+            noise_seed,
+            controller_seed,
+            metrics,
+            pending,
+            ..
+        } = self;
+        let (world, positions, velocities, neighbours) =
+            (&*world, &*positions, &*velocities, &*neighbours);
+        let mut measure = || {
+            meter.measure(
+                positions,
+                neighbours,
+                velocities,
+                world.team.radius,
+                &world.obstacles,
+                goal,
+                world.goal.per_robot(),
+                goal_final,
+                world.reach_threshold,
+            )
+        };
+        if positions.len() >= PARALLEL_GAMES_FROM {
+            let snapshot = Snapshot {
+                world,
+                controller: &**controller,
+                positions,
+                velocities,
+                neighbours,
+                step: *step,
+                noise: *noise,
+                noise_seed: *noise_seed,
+                controller_seed: *controller_seed,
+                goal,
+            };
+            let (m, decisions) = rayon::join(measure, || snapshot.decide_all());
+            *metrics = m;
+            *pending = Some(decisions);
+        } else {
+            *metrics = measure();
+        }
     }
 
     /// The current frame.
@@ -224,37 +320,21 @@ impl Simulation {
     /// robot moves.
     pub fn step(&mut self) -> Result<(), SimError> {
         let (goal, _) = self.goal_now();
-        let w = &self.world;
-        let decide = |i: usize| {
-            let mut obs = sensing::observe(
-                &self.positions,
-                &self.velocities,
-                self.neighbours.of(i),
-                &w.obstacles,
-                i,
+        self.decisions = match self.pending.take() {
+            Some(decisions) => decisions,
+            None => Snapshot {
+                world: &self.world,
+                controller: &*self.controller,
+                positions: &self.positions,
+                velocities: &self.velocities,
+                neighbours: &self.neighbours,
+                step: self.step,
+                noise: self.noise,
+                noise_seed: self.noise_seed,
+                controller_seed: self.controller_seed,
                 goal,
-                w.goal.per_robot(),
-                w.game.sensing_distance,
-            );
-            if self.noise > 0.0 {
-                add_sensor_noise(
-                    &mut obs,
-                    self.noise,
-                    &mut step_rng(self.noise_seed, self.step, i),
-                );
             }
-            self.controller
-                .decide(&obs, &mut step_rng(self.controller_seed, self.step, i))
-        };
-        let n = self.positions.len();
-        // The games of a step are independent given the snapshot: solve them in parallel on
-        // large teams (each robot's draws depend only on (step, robot), so the result is the
-        // same for any number of threads).
-        self.decisions = if n >= PARALLEL_GAMES_FROM {
-            use rayon::prelude::*;
-            (0..n).into_par_iter().map(decide).collect()
-        } else {
-            (0..n).map(decide).collect()
+            .decide_all(),
         };
         let targets: Vec<Vec2> = self.decisions.iter().map(|d| d.velocity).collect();
         if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
@@ -268,7 +348,7 @@ impl Simulation {
         self.step += 1;
         self.positions = self.physics.positions();
         self.velocities = self.physics.velocities();
-        self.metrics = self.measure();
+        self.measure_frame();
         Ok(())
     }
 
