@@ -199,6 +199,10 @@ pub struct Recorder {
     last: Option<(u64, f64)>,
     /// The game's internals layer, when recorded.
     internals: Option<Internals>,
+    /// Contact markers are on screen (logged at the last frame; cleared at the next).
+    contacts_shown: bool,
+    /// (R, T), logged again at the last frame.
+    world_constants: Option<(f64, f64)>,
 }
 
 /// State of the internals layer: the previous frame's positions and neighbour lists (the
@@ -304,6 +308,9 @@ impl Recorder {
             .with_blueprint(blueprint())
             .save(&tmp)
             .with_context(|| format!("cannot write recording {}", tmp.display()))?;
+        // The recording's clocks are `step` and `sim_time`; the wall clock of each log call
+        // (`log_time`) would add 8 bytes to every row and say nothing about the run.
+        rec.set_log_time_enabled(false);
         let n = world.robot_count();
         let r = Self {
             rec,
@@ -317,6 +324,8 @@ impl Recorder {
             history: Vec::new(),
             last: None,
             internals: options.internals.then(Internals::default),
+            contacts_shown: false,
+            world_constants: Some((world.game.ideal_distance, world.reach_threshold)),
         };
         if let Err(e) = r.log_static(world, options.spec.as_ref()) {
             r.abandon();
@@ -478,6 +487,14 @@ impl Recorder {
 
     /// The full paths and the final flush.
     fn finish_inner(&self) -> anyhow::Result<()> {
+        if let Some((step, time)) = self.last {
+            self.rec.set_time_sequence("step", step as i64);
+            self.rec.set_duration_secs("sim_time", time);
+            if let Some(world) = &self.world_constants {
+                self.scalar("metrics/cohesion/ideal_R", world.0)?;
+                self.scalar("metrics/distance_to_goal/threshold_T", world.1)?;
+            }
+        }
         if let Some((step, time)) = self.last
             && self.history.len() > 1
         {
@@ -579,6 +596,15 @@ impl Recorder {
         state.positions = f.positions.to_vec();
         state.neighbours = f.neighbours.clone();
         Ok(())
+    }
+
+    /// The constant reference series at the current time.
+    fn constants(&self, world: &World) -> anyhow::Result<()> {
+        self.scalar("metrics/cohesion/ideal_R", world.game.ideal_distance)?;
+        self.scalar(
+            "metrics/distance_to_goal/threshold_T",
+            world.reach_threshold,
+        )
     }
 
     fn scalar(&self, path: &str, x: f64) -> anyhow::Result<()> {
@@ -689,27 +715,35 @@ impl Observer for Recorder {
                 )
             })
             .collect();
-        rec.log(
-            "world/contacts",
-            &rerun::Points2D::new(marks)
-                .with_radii([0.12_f32])
-                .with_colors([rerun::Color::from_rgb(255, 140, 0)])
-                .with_labels(labels),
-        )?;
+        // Logged only at frames where contacts began, and cleared at the next frame: most
+        // frames carry nothing here.
+        if !marks.is_empty() {
+            rec.log(
+                "world/contacts",
+                &rerun::Points2D::new(marks)
+                    .with_radii([0.12_f32])
+                    .with_colors([rerun::Color::from_rgb(255, 140, 0)])
+                    .with_labels(labels),
+            )?;
+            self.contacts_shown = true;
+        } else if self.contacts_shown {
+            rec.log("world/contacts", &rerun::Clear::flat())?;
+            self.contacts_shown = false;
+        }
         self.log_internals(world, f)?;
         let m = &f.metrics;
         self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion)?;
-        self.scalar("metrics/cohesion/ideal_R", world.game.ideal_distance)?;
+        // The reference lines R and T are constant: a point every FLUSH_EVERY frames (and at
+        // the last) draws the same line.
+        if f.step.is_multiple_of(FLUSH_EVERY) {
+            self.constants(world)?;
+        }
         self.scalar("metrics/connectivity", m.connectivity)?;
         if self.has_obstacles {
             self.scalar("metrics/nearest_obstacle/mean", m.nearest_obstacle_mean)?;
             self.scalar("metrics/nearest_obstacle/min", m.nearest_obstacle_min)?;
         }
         self.scalar("metrics/distance_to_goal/centroid", m.distance_to_goal)?;
-        self.scalar(
-            "metrics/distance_to_goal/threshold_T",
-            world.reach_threshold,
-        )?;
         self.scalar("metrics/reached", if m.reached { 1.0 } else { 0.0 })?;
         self.scalar("metrics/mean_speed", m.mean_speed)?;
         let c = f.contacts;
