@@ -259,11 +259,44 @@ pub fn observe(
     robot_goals: Option<&[Vec2]>,
     sensing_distance: f64,
 ) -> Observation {
+    observe_among(
+        positions,
+        velocities,
+        neighbours,
+        obstacles,
+        None,
+        i,
+        goal,
+        robot_goals,
+        sensing_distance,
+    )
+}
+
+/// [`observe`], with the obstacles looked up in `index` (when given) instead of all checked:
+/// the same observation.
+#[allow(clippy::too_many_arguments)]
+pub fn observe_among(
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    neighbours: &[u32],
+    obstacles: &[Shape],
+    index: Option<&ObstacleIndex>,
+    i: usize,
+    goal: Vec2,
+    robot_goals: Option<&[Vec2]>,
+    sensing_distance: f64,
+) -> Observation {
     let p = positions[i];
-    let sensed: Vec<&Shape> = obstacles
-        .iter()
-        .filter(|o| o.signed_distance(p) <= sensing_distance)
-        .collect();
+    let within = |o: &&Shape| o.signed_distance(p) <= sensing_distance;
+    let sensed: Vec<&Shape> = match index {
+        Some(index) => index
+            .candidates(p)
+            .iter()
+            .map(|&k| &obstacles[k as usize])
+            .filter(within)
+            .collect(),
+        None => obstacles.iter().filter(within).collect(),
+    };
     Observation {
         position: p,
         velocity: velocities[i],
@@ -275,6 +308,52 @@ pub fn observe(
         neighbour_goals: robot_goals.map_or_else(Vec::new, |g| {
             neighbours.iter().map(|&j| g[j as usize]).collect()
         }),
+    }
+}
+
+/// Number of obstacles from which sensing looks them up in an [`ObstacleIndex`] rather than
+/// checking each.
+pub const OBSTACLE_INDEX_FROM: usize = 32;
+
+/// The fixed obstacles by grid cell (cells of the sensing distance): each cell lists, in
+/// index order, every obstacle that a robot somewhere in the cell could sense (its
+/// bounding disk grown by the sensing distance overlaps the cell). Built once per run.
+pub struct ObstacleIndex {
+    cell: f64,
+    cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash>,
+}
+
+impl ObstacleIndex {
+    pub fn new(obstacles: &[Shape], sensing_distance: f64) -> Self {
+        let cell = sensing_distance.max(1e-3);
+        let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash> =
+            Default::default();
+        for (k, o) in obstacles.iter().enumerate() {
+            // A sensed obstacle's centre is within this of the robot.
+            let r = o.bounding_radius() + sensing_distance;
+            let c = o.center();
+            let lo = ((c.x - r) / cell).floor() as i64;
+            let hi = ((c.x + r) / cell).floor() as i64;
+            let (ylo, yhi) = (
+                ((c.y - r) / cell).floor() as i64,
+                ((c.y + r) / cell).floor() as i64,
+            );
+            for cx in lo..=hi {
+                for cy in ylo..=yhi {
+                    cells.entry((cx, cy)).or_default().push(k as u32);
+                }
+            }
+        }
+        Self { cell, cells }
+    }
+
+    /// The obstacles a robot at `p` may sense, in index order.
+    pub fn candidates(&self, p: Vec2) -> &[u32] {
+        let key = (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        );
+        self.cells.get(&key).map_or(&[], |v| v.as_slice())
     }
 }
 
@@ -295,6 +374,72 @@ pub fn neighbour_lists(positions: &[Vec2], sensing_distance: f64) -> Vec<Vec<usi
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn obstacle_index_gives_the_same_observations_as_checking_every_obstacle() {
+        use crate::geom::v2;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut sensed = 0;
+        for trial in 0..20 {
+            let range = rng.random_range(0.5..5.0);
+            let obstacles: Vec<Shape> = (0..60)
+                .map(|k| {
+                    let center = v2(rng.random_range(-30.0..30.0), rng.random_range(-30.0..30.0));
+                    if k % 3 == 0 {
+                        Shape::Rect {
+                            center,
+                            half_extents: v2(
+                                rng.random_range(0.1..6.0),
+                                rng.random_range(0.1..2.0),
+                            ),
+                            angle: rng.random_range(0.0..3.0),
+                        }
+                    } else {
+                        Shape::Disk {
+                            center,
+                            radius: rng.random_range(0.05..1.0),
+                        }
+                    }
+                })
+                .collect();
+            let index = ObstacleIndex::new(&obstacles, range);
+            let positions: Vec<Vec2> = (0..300)
+                .map(|_| v2(rng.random_range(-40.0..40.0), rng.random_range(-40.0..40.0)))
+                .collect();
+            let velocities = vec![Vec2::zeros(); positions.len()];
+            for i in 0..positions.len() {
+                let all = observe(
+                    &positions,
+                    &velocities,
+                    &[],
+                    &obstacles,
+                    i,
+                    Vec2::zeros(),
+                    None,
+                    range,
+                );
+                let looked_up = observe_among(
+                    &positions,
+                    &velocities,
+                    &[],
+                    &obstacles,
+                    Some(&index),
+                    i,
+                    Vec2::zeros(),
+                    None,
+                    range,
+                );
+                assert_eq!(
+                    all.obstacles, looked_up.obstacles,
+                    "trial {trial}, robot {i}"
+                );
+                assert_eq!(all.obstacle_shapes, looked_up.obstacle_shapes);
+                sensed += all.obstacles.len();
+            }
+        }
+        // The worlds are dense enough that robots do sense obstacles.
+        assert!(sensed > 1000, "{sensed}");
+    }
 
     #[test]
     fn grid_neighbours_equal_the_all_pairs_answer() {

@@ -90,6 +90,8 @@ pub struct Simulation {
     /// The decisions of the next step, already made on the current snapshot (large teams
     /// make them while the frame's metrics are measured).
     pending: Option<Vec<Decision>>,
+    /// The obstacles by grid cell, for sensing in worlds with many obstacles.
+    obstacle_index: Option<sensing::ObstacleIndex>,
 }
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
@@ -135,6 +137,7 @@ struct Snapshot<'a> {
     positions: &'a [Vec2],
     velocities: &'a [Vec2],
     neighbours: &'a sensing::Neighbours,
+    obstacle_index: Option<&'a sensing::ObstacleIndex>,
     step: u64,
     noise: f64,
     noise_seed: u64,
@@ -147,11 +150,12 @@ impl Snapshot<'_> {
     fn decide_all(&self) -> Vec<Decision> {
         let w = self.world;
         let decide = |i: usize| {
-            let mut obs = sensing::observe(
+            let mut obs = sensing::observe_among(
                 self.positions,
                 self.velocities,
                 self.neighbours.of(i),
                 &w.obstacles,
+                self.obstacle_index,
                 i,
                 self.goal,
                 w.goal.per_robot(),
@@ -213,7 +217,14 @@ impl Simulation {
             meter: metrics::Meter::new(),
             neighbours: sensing::Neighbours::default(),
             pending: None,
+            obstacle_index: None,
         };
+        if sim.world.obstacles.len() >= sensing::OBSTACLE_INDEX_FROM {
+            sim.obstacle_index = Some(sensing::ObstacleIndex::new(
+                &sim.world.obstacles,
+                sim.world.game.sensing_distance,
+            ));
+        }
         sim.measure_frame();
         sim
     }
@@ -256,6 +267,7 @@ impl Simulation {
             positions,
             velocities,
             neighbours,
+            obstacle_index,
             step,
             noise,
             noise_seed,
@@ -286,6 +298,7 @@ impl Simulation {
                 positions,
                 velocities,
                 neighbours,
+                obstacle_index: obstacle_index.as_ref(),
                 step: *step,
                 noise: *noise,
                 noise_seed: *noise_seed,
@@ -328,6 +341,7 @@ impl Simulation {
                 positions: &self.positions,
                 velocities: &self.velocities,
                 neighbours: &self.neighbours,
+                obstacle_index: self.obstacle_index.as_ref(),
                 step: self.step,
                 noise: self.noise,
                 noise_seed: self.noise_seed,
