@@ -56,23 +56,8 @@ impl Meter {
         goal_final: bool,
         reach_threshold: f64,
     ) -> Metrics {
-        let (distance_to_goal, reached) = match robot_goals {
-            None => {
-                let d = (centroid(positions) - goal).norm();
-                (d, d < reach_threshold)
-            }
-            Some(goals) => {
-                let d: Vec<f64> = positions
-                    .iter()
-                    .zip(goals)
-                    .map(|(p, g)| (p - g).norm())
-                    .collect();
-                (
-                    d.iter().sum::<f64>() / d.len().max(1) as f64,
-                    d.iter().all(|&x| x < reach_threshold),
-                )
-            }
-        };
+        let (distance_to_goal, reached) =
+            distance_to_goal(positions, goal, robot_goals, reach_threshold);
         let (nearest_obstacle_mean, nearest_obstacle_min) =
             nearest_obstacle(positions, robot_radius, obstacles);
         let (cohesion, connectivity) = {
@@ -111,6 +96,34 @@ impl Meter {
     /// the connected-components test answered).
     pub fn last_eigensolver_iterations(&self) -> u32 {
         self.connectivity.last_iterations
+    }
+}
+
+/// The distance to the goal (the centroid's to the team goal, or the mean of the robots' to
+/// their own goals) and whether it is reached (the centroid, or every robot, within
+/// `reach_threshold`).
+pub fn distance_to_goal(
+    positions: &[Vec2],
+    goal: Vec2,
+    robot_goals: Option<&[Vec2]>,
+    reach_threshold: f64,
+) -> (f64, bool) {
+    match robot_goals {
+        None => {
+            let d = (centroid(positions) - goal).norm();
+            (d, d < reach_threshold)
+        }
+        Some(goals) => {
+            let d: Vec<f64> = positions
+                .iter()
+                .zip(goals)
+                .map(|(p, g)| (p - g).norm())
+                .collect();
+            (
+                d.iter().sum::<f64>() / d.len().max(1) as f64,
+                d.iter().all(|&x| x < reach_threshold),
+            )
+        }
     }
 }
 

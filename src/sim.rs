@@ -87,9 +87,8 @@ pub struct Simulation {
     meter: metrics::Meter,
     /// Every robot's neighbours within sensing distance at the current positions.
     neighbours: sensing::Neighbours,
-    /// The decisions of the next step, already made on the current snapshot (large teams
-    /// make them while the frame's metrics are measured).
-    pending: Option<Vec<Decision>>,
+    /// Whether `metrics` are those of the current snapshot.
+    measured: bool,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.
     obstacle_index: Option<sensing::ObstacleIndex>,
 }
@@ -128,6 +127,29 @@ pub fn add_sensor_noise(obs: &mut Observation, noise: f64, rng: &mut ChaCha8Rng)
     for v in obs.neighbour_velocities.iter_mut() {
         *v += gaussian(noise * v.norm());
     }
+}
+
+/// The metrics of a snapshot.
+fn measure(
+    meter: &mut metrics::Meter,
+    world: &World,
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    neighbours: &sensing::Neighbours,
+    goal: Vec2,
+    goal_final: bool,
+) -> Metrics {
+    meter.measure(
+        positions,
+        neighbours,
+        velocities,
+        world.team.radius,
+        &world.obstacles,
+        goal,
+        world.goal.per_robot(),
+        goal_final,
+        world.reach_threshold,
+    )
 }
 
 /// What the robots' decisions at one step read: the snapshot and the run's streams.
@@ -216,7 +238,7 @@ impl Simulation {
             metrics: Metrics::default(),
             meter: metrics::Meter::new(),
             neighbours: sensing::Neighbours::default(),
-            pending: None,
+            measured: false,
             obstacle_index: None,
         };
         if sim.world.obstacles.len() >= sensing::OBSTACLE_INDEX_FROM {
@@ -225,7 +247,8 @@ impl Simulation {
                 sim.world.game.sensing_distance,
             ));
         }
-        sim.measure_frame();
+        sim.index_snapshot();
+        sim.complete_metrics();
         sim
     }
 
@@ -253,64 +276,44 @@ impl Simulation {
         self.world.goal.at(self.time())
     }
 
-    /// Indexes the current positions' neighbours and measures the frame. On large teams the
-    /// next step's games are solved at the same time (both only read the snapshot): the
-    /// sparse lambda2 solver is sequential, the games fill the other cores.
-    fn measure_frame(&mut self) {
+    /// Indexes the current positions' neighbours (the sensing graph of the next games and
+    /// of the connectivity metric); the frame's metrics are still to be measured.
+    fn index_snapshot(&mut self) {
         self.neighbours =
             sensing::Neighbours::new(&self.positions, self.world.game.sensing_distance);
-        let (goal, goal_final) = self.goal_now();
-        let Self {
-            world,
-            controller,
-            meter,
-            positions,
-            velocities,
-            neighbours,
-            obstacle_index,
-            step,
-            noise,
-            noise_seed,
-            controller_seed,
-            metrics,
-            pending,
-            ..
-        } = self;
-        let (world, positions, velocities, neighbours) =
-            (&*world, &*positions, &*velocities, &*neighbours);
-        let mut measure = || {
-            meter.measure(
-                positions,
-                neighbours,
-                velocities,
-                world.team.radius,
-                &world.obstacles,
-                goal,
-                world.goal.per_robot(),
-                goal_final,
-                world.reach_threshold,
-            )
-        };
-        if positions.len() >= PARALLEL_GAMES_FROM {
-            let snapshot = Snapshot {
-                world,
-                controller: &**controller,
-                positions,
-                velocities,
-                neighbours,
-                obstacle_index: obstacle_index.as_ref(),
-                step: *step,
-                noise: *noise,
-                noise_seed: *noise_seed,
-                controller_seed: *controller_seed,
-                goal,
-            };
-            let (m, decisions) = rayon::join(measure, || snapshot.decide_all());
-            *metrics = m;
-            *pending = Some(decisions);
-        } else {
-            *metrics = measure();
+        self.measured = false;
+    }
+
+    /// Measures the current frame's metrics (once).
+    fn complete_metrics(&mut self) {
+        if self.measured {
+            return;
         }
+        let (goal, goal_final) = self.goal_now();
+        self.metrics = measure(
+            &mut self.meter,
+            &self.world,
+            &self.positions,
+            &self.velocities,
+            &self.neighbours,
+            goal,
+            goal_final,
+        );
+        self.measured = true;
+    }
+
+    /// Whether the current frame has reached the goal (the `reached` metric, without the
+    /// others).
+    fn reached_now(&self) -> bool {
+        let (goal, goal_final) = self.goal_now();
+        goal_final
+            && metrics::distance_to_goal(
+                &self.positions,
+                goal,
+                self.world.goal.per_robot(),
+                self.world.reach_threshold,
+            )
+            .1
     }
 
     /// The current frame.
@@ -329,13 +332,38 @@ impl Simulation {
         }
     }
 
-    /// One control step: every robot senses and decides on the same snapshot, then every
-    /// robot moves.
-    pub fn step(&mut self) -> Result<(), SimError> {
-        let (goal, _) = self.goal_now();
-        self.decisions = match self.pending.take() {
-            Some(decisions) => decisions,
-            None => Snapshot {
+    /// Runs to the step limit (or the goal, if the world stops there), showing every frame,
+    /// the initial one included, to the observers.
+    ///
+    /// A control step: every robot senses and decides on the current snapshot (frame t),
+    /// then every robot moves. Frame t is measured and shown to the observers while the
+    /// physics of step t runs: on large teams on a thread of its own (the physics is
+    /// sequential, and the connectivity solver mostly so), which changes nothing but the
+    /// time it takes.
+    pub fn run(
+        &mut self,
+        max_steps: u64,
+        observers: &mut [&mut dyn Observer],
+    ) -> anyhow::Result<()> {
+        let large = self.positions.len() >= PARALLEL_GAMES_FROM;
+        loop {
+            // The last frame: the step limit, or the goal (not checked at the initial frame).
+            let last = self.step >= max_steps
+                || (self.step > 0 && self.world.stop_at_goal && self.reached_now());
+            let interrupted = !last && INTERRUPT.load(std::sync::atomic::Ordering::Relaxed);
+            if last || interrupted {
+                self.show(observers)?;
+                if interrupted {
+                    return Err(StopRun {
+                        reason: format!("interrupted by a signal after step {}", self.step),
+                        exit_code: 130,
+                    }
+                    .into());
+                }
+                return Ok(());
+            }
+            let (goal, _) = self.goal_now();
+            let decisions = Snapshot {
                 world: &self.world,
                 controller: &*self.controller,
                 positions: &self.positions,
@@ -348,51 +376,99 @@ impl Simulation {
                 controller_seed: self.controller_seed,
                 goal,
             }
-            .decide_all(),
-        };
-        let targets: Vec<Vec2> = self.decisions.iter().map(|d| d.velocity).collect();
-        if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
-            return Err(SimError::NonFiniteTarget {
-                step: self.step,
-                robot,
-            });
-        }
-        self.physics.set_targets(&targets);
-        self.contacts = self.physics.step_control()?;
-        self.step += 1;
-        self.positions = self.physics.positions();
-        self.velocities = self.physics.velocities();
-        self.measure_frame();
-        Ok(())
-    }
-
-    /// Runs to the step limit (or the goal, if the world stops there), showing every frame,
-    /// the initial one included, to the observers.
-    pub fn run(
-        &mut self,
-        max_steps: u64,
-        observers: &mut [&mut dyn Observer],
-    ) -> anyhow::Result<()> {
-        for o in observers.iter_mut() {
-            o.on_frame(&self.world, &self.frame())?;
-        }
-        while self.step < max_steps {
-            if INTERRUPT.load(std::sync::atomic::Ordering::Relaxed) {
-                return Err(StopRun {
-                    reason: format!("interrupted by a signal after step {}", self.step),
-                    exit_code: 130,
+            .decide_all();
+            let targets: Vec<Vec2> = decisions.iter().map(|d| d.velocity).collect();
+            if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
+                self.show(observers)?;
+                return Err(SimError::NonFiniteTarget {
+                    step: self.step,
+                    robot,
                 }
                 .into());
             }
-            self.step()?;
-            let frame = self.frame();
-            for o in observers.iter_mut() {
-                o.on_frame(&self.world, &frame)?;
-            }
-            if self.world.stop_at_goal && self.metrics.reached {
-                break;
-            }
+            let contacts = if large {
+                self.show_while_stepping(&targets, observers)?
+            } else {
+                self.show(observers)?;
+                self.physics.set_targets(&targets);
+                self.physics.step_control()?
+            };
+            self.decisions = decisions;
+            self.contacts = contacts;
+            self.step += 1;
+            self.positions = self.physics.positions();
+            self.velocities = self.physics.velocities();
+            self.index_snapshot();
+        }
+    }
+
+    /// Measures the current frame and shows it to the observers.
+    fn show(&mut self, observers: &mut [&mut dyn Observer]) -> anyhow::Result<()> {
+        self.complete_metrics();
+        let frame = self.frame();
+        for o in observers.iter_mut() {
+            o.on_frame(&self.world, &frame)?;
         }
         Ok(())
+    }
+
+    /// [`Self::show`] while the physics steps with `targets` on another thread; returns the
+    /// step's contacts.
+    fn show_while_stepping(
+        &mut self,
+        targets: &[Vec2],
+        observers: &mut [&mut dyn Observer],
+    ) -> anyhow::Result<ContactReport> {
+        let (goal, goal_final) = self.goal_now();
+        let time = self.time();
+        let Self {
+            world,
+            physics,
+            meter,
+            metrics,
+            measured,
+            positions,
+            velocities,
+            decisions,
+            contacts,
+            neighbours,
+            step,
+            ..
+        } = self;
+        let (world, positions, velocities, neighbours) =
+            (&*world, &*positions, &*velocities, &*neighbours);
+        std::thread::scope(|scope| {
+            let stepping = scope.spawn(|| {
+                physics.set_targets(targets);
+                physics.step_control()
+            });
+            let shown = (|| -> anyhow::Result<()> {
+                if !*measured {
+                    *metrics = measure(
+                        meter, world, positions, velocities, neighbours, goal, goal_final,
+                    );
+                    *measured = true;
+                }
+                let frame = Frame {
+                    step: *step,
+                    time,
+                    positions,
+                    velocities,
+                    decisions,
+                    goal,
+                    metrics: *metrics,
+                    contacts,
+                    eigensolver_iterations: meter.last_eigensolver_iterations(),
+                    neighbours,
+                };
+                for o in observers.iter_mut() {
+                    o.on_frame(world, &frame)?;
+                }
+                Ok(())
+            })();
+            let stepped = stepping.join().expect("the physics thread panicked");
+            shown?;
+            Ok(stepped?)
+        })
     }
 }
