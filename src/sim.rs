@@ -89,6 +89,9 @@ pub struct Simulation {
     neighbours: sensing::Neighbours,
     /// Whether `metrics` are those of the current snapshot.
     measured: bool,
+    /// Forces the physics to run alongside the frame's measuring and showing, or not
+    /// (default: from [`PHYSICS_ALONGSIDE_FROM`] robots).
+    alongside: Option<bool>,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.
     obstacle_index: Option<sensing::ObstacleIndex>,
 }
@@ -96,6 +99,11 @@ pub struct Simulation {
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
 /// worth the scheduling.
 pub const PARALLEL_GAMES_FROM: usize = 64;
+
+/// Team size from which the physics of a step runs on a thread of its own while the frame
+/// is measured and shown (below, a thread per step costs more than it saves: at 100 robots
+/// a physics step takes about 0.1 ms).
+pub const PHYSICS_ALONGSIDE_FROM: usize = 500;
 
 /// A robot's own random stream for one step of one of the run's streams: a pure function
 /// of (stream seed, step, robot), so results do not depend on the order robots are visited.
@@ -239,6 +247,7 @@ impl Simulation {
             meter: metrics::Meter::new(),
             neighbours: sensing::Neighbours::default(),
             measured: false,
+            alongside: None,
             obstacle_index: None,
         };
         if sim.world.obstacles.len() >= sensing::OBSTACLE_INDEX_FROM {
@@ -250,6 +259,13 @@ impl Simulation {
         sim.index_snapshot();
         sim.complete_metrics();
         sim
+    }
+
+    /// Runs the physics of each step on a thread of its own while the frame is measured and
+    /// shown (`true`), or after it (`false`), whatever the team size: the frames are the
+    /// same either way (tested); only the time differs.
+    pub fn set_physics_alongside(&mut self, alongside: bool) {
+        self.alongside = Some(alongside);
     }
 
     /// The world being simulated.
@@ -345,7 +361,9 @@ impl Simulation {
         max_steps: u64,
         observers: &mut [&mut dyn Observer],
     ) -> anyhow::Result<()> {
-        let large = self.positions.len() >= PARALLEL_GAMES_FROM;
+        let large = self
+            .alongside
+            .unwrap_or(self.positions.len() >= PHYSICS_ALONGSIDE_FROM);
         loop {
             // The last frame: the step limit, or the goal (not checked at the initial frame).
             let last = self.step >= max_steps

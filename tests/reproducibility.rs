@@ -176,3 +176,89 @@ World(
         assert_eq!(one.1, 41);
     }
 }
+
+/// Every frame's positions, velocities, decisions, metrics and contacts.
+#[derive(Default)]
+struct FullHash {
+    h: std::collections::hash_map::DefaultHasher,
+    frames: u64,
+}
+
+impl Observer for FullHash {
+    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+        self.frames += 1;
+        self.h.write_u64(f.step);
+        for (p, v) in f.positions.iter().zip(f.velocities) {
+            for x in [p.x, p.y, v.x, v.y] {
+                self.h.write_u64(x.to_bits());
+            }
+        }
+        for d in f.decisions {
+            self.h.write_u64(d.velocity.x.to_bits());
+            self.h.write_u64(d.velocity.y.to_bits());
+        }
+        let m = &f.metrics;
+        for x in [
+            m.cohesion,
+            m.connectivity,
+            m.nearest_obstacle_mean,
+            m.nearest_obstacle_min,
+            m.distance_to_goal,
+            m.mean_speed,
+        ] {
+            self.h.write_u64(x.to_bits());
+        }
+        self.h.write_u8(m.reached as u8);
+        self.h.write_u32(f.contacts.started);
+        self.h.write_u32(f.contacts.robot_robot);
+        Ok(())
+    }
+}
+
+#[test]
+fn physics_alongside_the_frame_changes_no_frame() {
+    // 80 robots in a 10 x 8 grid with sensor noise (some touch); one world runs to its step
+    // limit, the other stops at a goal it reaches.
+    let world = |goal_x: f64, stop: bool, steps: u64| {
+        format!(
+            r#"
+World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: {steps}, stop_at_goal: {stop}),
+    team: (
+        start: Grid(count: 80, columns: 10, spacing: 1.5, center: (0.0, 0.0)),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed(({goal_x}, 0.0)),
+    reach_threshold: 1.0,
+    obstacles: [Point(center: (8.0, 0.7), radius: 0.15), Square(center: (9.0, -3.0), side: 2.0)],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 3.5,
+    ),
+)
+"#
+        )
+    };
+    for (goal_x, stop, steps) in [(30.0, false, 40), (1.6, true, 100)] {
+        let w =
+            gamenav::world::parse(&world(goal_x, stop, steps), Path::new("team80.ron")).unwrap();
+        let run = |alongside: bool| {
+            let mut sim = gamenav::sim::Simulation::with(w.clone(), Method::Game, 0.1);
+            sim.set_physics_alongside(alongside);
+            let mut h = FullHash::default();
+            sim.run(w.max_steps, &mut [&mut h]).unwrap();
+            (h.h.finish(), h.frames)
+        };
+        let (before, after) = (run(false), run(true));
+        assert_eq!(before, after, "goal at {goal_x}");
+        if stop {
+            assert!(
+                before.1 < 101,
+                "the team should reach the goal: {} frames",
+                before.1
+            );
+        } else {
+            assert_eq!(before.1, 41);
+        }
+    }
+}
