@@ -22,6 +22,40 @@ struct Csr {
     cols: Vec<u32>,
     vals: Vec<f64>,
     diag: Vec<f64>,
+    /// The finest level, L + sigma I with unit weights, as padded rows (see [`Ell`]).
+    ell: Option<(Ell, f64)>,
+}
+
+/// A graph Laplacian's neighbour lists padded to one width: row i lists its neighbours,
+/// then i itself up to the width. Then (L x)_i = w x_i - sum over the row, with the same
+/// work in every row: no branch on the row's length, so the products run at the speed of
+/// the loads (the lists of a neighbour graph have 6 to 12 entries).
+#[derive(Debug, Default)]
+pub struct Ell {
+    width: usize,
+    cols: Vec<u32>,
+}
+
+impl Ell {
+    pub fn new<'a>(n: usize, of: impl Fn(usize) -> &'a [u32]) -> Self {
+        let width = (0..n).map(|i| of(i).len()).max().unwrap_or(0).max(1);
+        let mut cols = Vec::with_capacity(n * width);
+        for i in 0..n {
+            let row = of(i);
+            cols.extend_from_slice(row);
+            cols.extend(std::iter::repeat_n(i as u32, width - row.len()));
+        }
+        Self { width, cols }
+    }
+
+    /// y = (L + shift I) x.
+    pub fn apply(&self, shift: f64, x: &[f64], y: &mut [f64]) {
+        let w = self.width as f64 + shift;
+        for ((yi, xi), row) in y.iter_mut().zip(x).zip(self.cols.chunks_exact(self.width)) {
+            let s: f64 = row.iter().map(|&j| x[j as usize]).sum();
+            *yi = w * xi - s;
+        }
+    }
 }
 
 impl Csr {
@@ -31,6 +65,9 @@ impl Csr {
 
     /// y = A x.
     fn apply(&self, x: &[f64], y: &mut [f64]) {
+        if let Some((ell, sigma)) = &self.ell {
+            return ell.apply(*sigma, x, y);
+        }
         for (i, yi) in y.iter_mut().enumerate() {
             let (a, b) = (self.start[i], self.start[i + 1]);
             let mut s = self.diag[i] * x[i];
@@ -75,6 +112,7 @@ impl Amg {
             a.start.push(a.cols.len());
             a.diag.push(row.len() as f64 + sigma);
         }
+        a.ell = Some((Ell::new(n, &of), sigma));
         let mut levels = Vec::new();
         while a.len() > COARSEST {
             let (aggregate, count) = aggregate(&a);

@@ -371,14 +371,6 @@ impl Neighbours {
         }
         count == n
     }
-
-    /// y = L x.
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        for (i, yi) in y.iter_mut().enumerate() {
-            let s: f64 = self.of(i).iter().map(|&j| x[j as usize]).sum();
-            *yi = self.degree(i) * x[i] - s;
-        }
-    }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -528,7 +520,10 @@ fn lobpcg_lambda2_with(
         &mut lp[..n],
         &inv_degree[..n],
     );
-    graph.apply(x, lx);
+    // L as padded rows: every product below goes through it.
+    let ell = crate::amg::Ell::new(n, |i| graph.of(i));
+    let apply = |x: &[f64], y: &mut [f64]| ell.apply(0.0, x, y);
+    apply(x, lx);
     let mut theta = dot(x, lx);
     // The multigrid hierarchy of L + sigma I, sigma a tenth of the start's Rayleigh quotient
     // (the previous frame's lambda2 when warm): below lambda2, so the low modes are
@@ -545,7 +540,7 @@ fn lobpcg_lambda2_with(
     while iterations < EIGEN_MAX_ITERATIONS {
         if iterations % 64 == 63 {
             // Refresh L x: the recurrences accumulate rounding.
-            graph.apply(x, lx);
+            apply(x, lx);
             theta = dot(x, lx);
         }
         // Residual r = L x - theta x (into w), its norm.
@@ -588,7 +583,7 @@ fn lobpcg_lambda2_with(
         }
         let scale = 1.0 / norm;
         w.iter_mut().for_each(|a| *a *= scale);
-        graph.apply(w, lw);
+        apply(w, lw);
         // p orthonormal to x and w, with L p alongside.
         if have_p {
             let mut norm = dot(p, p).sqrt();
