@@ -97,8 +97,11 @@ pub struct Simulation {
 }
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
-/// worth the scheduling.
-pub const PARALLEL_GAMES_FROM: usize = 64;
+/// worth the scheduling. Measured in the bench swarm (`bench --seconds 30 --repeats 1`, the
+/// two settings alternated, two rounds): solved one after another, 100 robots ran at RTF
+/// 408 / 421 against 283 / 272 in parallel, 400 at 81 / 87 against 69 / 74; at 600 parallel
+/// won (60 / 53 against 37 / 47), and at 1,000 (36 / 29 against 23 / 25).
+pub const PARALLEL_GAMES_FROM: usize = 500;
 
 /// Team size from which the physics of a step runs on a thread of its own while the frame
 /// is measured and shown (below, a thread per step costs more than it saves: at 100 robots

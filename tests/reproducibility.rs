@@ -143,24 +143,25 @@ fn a_body_rapier_quarantines_ends_the_run_with_an_error() {
 
 #[test]
 fn parallel_games_give_the_same_frames_for_any_thread_count() {
-    // 150 robots: above the size from which a step's games are solved in parallel.
+    // 520 robots: above the size from which a step's games are solved in parallel (and the
+    // physics runs alongside the frame).
     let text = r#"
 World(
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 40, stop_at_goal: false),
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 15, stop_at_goal: false),
     team: (
-        start: Grid(count: 150, columns: 15, spacing: 1.5, center: (0.0, 0.0)),
+        start: Grid(count: 520, columns: 26, spacing: 1.5, center: (0.0, 0.0)),
         radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
     ),
-    goal: Fixed((40.0, 0.0)),
+    goal: Fixed((60.0, 0.0)),
     reach_threshold: 1.0,
-    obstacles: [Point(center: (14.0, 0.7), radius: 0.15), Square(center: (16.0, -5.0), side: 2.0)],
+    obstacles: [Point(center: (21.0, 0.7), radius: 0.15), Square(center: (22.0, -5.0), side: 2.0)],
     controller: (
         alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
         sensing_distance: 3.5,
     ),
 )
 "#;
-    let w = gamenav::world::parse(text, Path::new("team150.ron")).unwrap();
+    let w = gamenav::world::parse(text, Path::new("team520.ron")).unwrap();
     assert!(w.robot_count() >= gamenav::sim::PARALLEL_GAMES_FROM);
     let in_pool = |threads: usize, method: Method, noise: f64| {
         rayon::ThreadPoolBuilder::new()
@@ -173,7 +174,7 @@ World(
         let one = in_pool(1, method, noise);
         assert_eq!(one, in_pool(2, method, noise), "{method}");
         assert_eq!(one, in_pool(4, method, noise), "{method}");
-        assert_eq!(one.1, 41);
+        assert_eq!(one.1, 16);
     }
 }
 
