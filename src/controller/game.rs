@@ -313,6 +313,17 @@ impl<'a> Game<'a> {
 
     /// The game of `obs` with `goal` in place of the robot's goal.
     fn with_goal(params: &'a GameParams, obs: &'a Observation, goal: Vec2) -> Self {
+        Self::build(params, obs, goal, usize::MAX)
+    }
+
+    /// The game of `obs` with `goal` as the robot's goal, for robot i's own best response
+    /// alone: only player 0's lists are built (the others' are empty).
+    fn for_robot_alone(params: &'a GameParams, obs: &'a Observation, goal: Vec2) -> Self {
+        Self::build(params, obs, goal, 1)
+    }
+
+    /// The game, with the lists of the first `listed` players.
+    fn build(params: &'a GameParams, obs: &'a Observation, goal: Vec2, listed: usize) -> Self {
         let GameBuffers {
             mut p,
             mut goals,
@@ -346,6 +357,13 @@ impl<'a> Game<'a> {
         // other players' positions, then its obstacle points), and the players whose
         // strategies may become soft constraints.
         for a in 0..n {
+            if a >= listed {
+                neighbours.close();
+                obstacles_of.close();
+                hard.close();
+                soft_from.close();
+                continue;
+            }
             let pa = p[a];
             for (b, &pb) in p.iter().enumerate() {
                 if b == a {
@@ -783,7 +801,8 @@ pub fn constrained_step(
         action: ActionRule::Clamped,
         ..params.clone()
     };
-    let game = Game::with_goal(&single, obs, target);
+    // Only robot i's best response is needed: only its lists.
+    let game = Game::for_robot_alone(&single, obs, target);
     let mut scratch = Scratch::default();
     let own = game.best_response(0, &game.p, &mut scratch);
     let diag = GameDiagnostics {
