@@ -497,7 +497,13 @@ fn lobpcg_lambda2_with(
         lp,
     } = work;
     inv_degree.clear();
-    inv_degree.extend((0..n).map(|i| 1.0 / graph.degree(i).max(1.0)));
+    inv_degree.resize(n, 1.0);
+    if !multigrid {
+        // The Jacobi preconditioner.
+        for (i, d) in inv_degree.iter_mut().enumerate() {
+            *d = 1.0 / graph.degree(i).max(1.0);
+        }
+    }
     for v in [&mut *lx, &mut *w, &mut *lw, &mut *p, &mut *lp] {
         v.clear();
         v.resize(n, 0.0);

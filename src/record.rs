@@ -201,8 +201,8 @@ pub struct Recorder {
     internals: Option<Internals>,
     /// Contact markers are on screen (logged at the last frame; cleared at the next).
     contacts_shown: bool,
-    /// (R, T), logged again at the last frame.
-    world_constants: Option<(f64, f64)>,
+    /// The constant reference lines (R, T).
+    constants: (f64, f64),
 }
 
 /// State of the internals layer: the previous frame's positions and neighbour lists (the
@@ -325,7 +325,7 @@ impl Recorder {
             last: None,
             internals: options.internals.then(Internals::default),
             contacts_shown: false,
-            world_constants: Some((world.game.ideal_distance, world.reach_threshold)),
+            constants: (world.game.ideal_distance, world.reach_threshold),
         };
         if let Err(e) = r.log_static(world, options.spec.as_ref()) {
             r.abandon();
@@ -487,19 +487,14 @@ impl Recorder {
 
     /// The full paths and the final flush.
     fn finish_inner(&self) -> anyhow::Result<()> {
-        if let Some((step, time)) = self.last {
-            self.rec.set_time_sequence("step", step as i64);
-            self.rec.set_duration_secs("sim_time", time);
-            if let Some(world) = &self.world_constants {
-                self.scalar("metrics/cohesion/ideal_R", world.0)?;
-                self.scalar("metrics/distance_to_goal/threshold_T", world.1)?;
-            }
-        }
-        if let Some((step, time)) = self.last
-            && self.history.len() > 1
-        {
-            self.rec.set_time_sequence("step", step as i64);
-            self.rec.set_duration_secs("sim_time", time);
+        let Some((step, time)) = self.last else {
+            return self.flush();
+        };
+        self.rec.set_time_sequence("step", step as i64);
+        self.rec.set_duration_secs("sim_time", time);
+        // The reference lines end at the last frame.
+        self.constants()?;
+        if self.history.len() > 1 {
             let n = self.colors.len();
             self.rec.log(
                 "world/paths",
@@ -599,12 +594,10 @@ impl Recorder {
     }
 
     /// The constant reference series at the current time.
-    fn constants(&self, world: &World) -> anyhow::Result<()> {
-        self.scalar("metrics/cohesion/ideal_R", world.game.ideal_distance)?;
-        self.scalar(
-            "metrics/distance_to_goal/threshold_T",
-            world.reach_threshold,
-        )
+    fn constants(&self) -> anyhow::Result<()> {
+        let (r, t) = self.constants;
+        self.scalar("metrics/cohesion/ideal_R", r)?;
+        self.scalar("metrics/distance_to_goal/threshold_T", t)
     }
 
     fn scalar(&self, path: &str, x: f64) -> anyhow::Result<()> {
@@ -736,7 +729,7 @@ impl Observer for Recorder {
         // The reference lines R and T are constant: a point every FLUSH_EVERY frames (and at
         // the last) draws the same line.
         if f.step.is_multiple_of(FLUSH_EVERY) {
-            self.constants(world)?;
+            self.constants()?;
         }
         self.scalar("metrics/connectivity", m.connectivity)?;
         if self.has_obstacles {

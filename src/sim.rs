@@ -305,20 +305,46 @@ impl Simulation {
 
     /// Measures the current frame's metrics (once).
     fn complete_metrics(&mut self) {
-        if self.measured {
-            return;
-        }
+        self.split().1.measure();
+    }
+
+    /// The physics apart from everything a frame is measured and shown from, so the two can
+    /// be used at once.
+    fn split(&mut self) -> (&mut Physics, Showing<'_>) {
         let (goal, goal_final) = self.goal_now();
-        self.metrics = measure(
-            &mut self.meter,
-            &self.world,
-            &self.positions,
-            &self.velocities,
-            &self.neighbours,
-            goal,
-            goal_final,
-        );
-        self.measured = true;
+        let time = self.time();
+        let Self {
+            world,
+            physics,
+            meter,
+            metrics,
+            measured,
+            positions,
+            velocities,
+            decisions,
+            contacts,
+            neighbours,
+            step,
+            ..
+        } = self;
+        (
+            physics,
+            Showing {
+                world,
+                meter,
+                metrics,
+                measured,
+                positions,
+                velocities,
+                decisions,
+                contacts,
+                neighbours,
+                step: *step,
+                time,
+                goal,
+                goal_final,
+            },
+        )
     }
 
     /// Whether the current frame has reached the goal (the `reached` metric, without the
@@ -425,12 +451,7 @@ impl Simulation {
 
     /// Measures the current frame and shows it to the observers.
     fn show(&mut self, observers: &mut [&mut dyn Observer]) -> anyhow::Result<()> {
-        self.complete_metrics();
-        let frame = self.frame();
-        for o in observers.iter_mut() {
-            o.on_frame(&self.world, &frame)?;
-        }
-        Ok(())
+        self.split().1.show(observers)
     }
 
     /// [`Self::show`] while the physics steps with `targets` on another thread; returns the
@@ -440,56 +461,73 @@ impl Simulation {
         targets: &[Vec2],
         observers: &mut [&mut dyn Observer],
     ) -> anyhow::Result<ContactReport> {
-        let (goal, goal_final) = self.goal_now();
-        let time = self.time();
-        let Self {
-            world,
-            physics,
-            meter,
-            metrics,
-            measured,
-            positions,
-            velocities,
-            decisions,
-            contacts,
-            neighbours,
-            step,
-            ..
-        } = self;
-        let (world, positions, velocities, neighbours) =
-            (&*world, &*positions, &*velocities, &*neighbours);
+        let (physics, showing) = self.split();
         std::thread::scope(|scope| {
             let stepping = scope.spawn(|| {
                 physics.set_targets(targets);
                 physics.step_control()
             });
-            let shown = (|| -> anyhow::Result<()> {
-                if !*measured {
-                    *metrics = measure(
-                        meter, world, positions, velocities, neighbours, goal, goal_final,
-                    );
-                    *measured = true;
-                }
-                let frame = Frame {
-                    step: *step,
-                    time,
-                    positions,
-                    velocities,
-                    decisions,
-                    goal,
-                    metrics: *metrics,
-                    contacts,
-                    eigensolver_iterations: meter.last_eigensolver_iterations(),
-                    neighbours,
-                };
-                for o in observers.iter_mut() {
-                    o.on_frame(world, &frame)?;
-                }
-                Ok(())
-            })();
+            let shown = showing.show(observers);
             let stepped = stepping.join().expect("the physics thread panicked");
             shown?;
             Ok(stepped?)
         })
+    }
+}
+
+/// What measuring and showing the current frame reads and writes: all of a simulation but
+/// its physics.
+struct Showing<'a> {
+    world: &'a World,
+    meter: &'a mut metrics::Meter,
+    metrics: &'a mut Metrics,
+    measured: &'a mut bool,
+    positions: &'a [Vec2],
+    velocities: &'a [Vec2],
+    decisions: &'a [Decision],
+    contacts: &'a ContactReport,
+    neighbours: &'a sensing::Neighbours,
+    step: u64,
+    time: f64,
+    goal: Vec2,
+    goal_final: bool,
+}
+
+impl Showing<'_> {
+    /// Measures the frame's metrics (once).
+    fn measure(&mut self) {
+        if !*self.measured {
+            *self.metrics = measure(
+                self.meter,
+                self.world,
+                self.positions,
+                self.velocities,
+                self.neighbours,
+                self.goal,
+                self.goal_final,
+            );
+            *self.measured = true;
+        }
+    }
+
+    /// Measures the frame and shows it to the observers.
+    fn show(mut self, observers: &mut [&mut dyn Observer]) -> anyhow::Result<()> {
+        self.measure();
+        let frame = Frame {
+            step: self.step,
+            time: self.time,
+            positions: self.positions,
+            velocities: self.velocities,
+            decisions: self.decisions,
+            goal: self.goal,
+            metrics: *self.metrics,
+            contacts: self.contacts,
+            eigensolver_iterations: self.meter.last_eigensolver_iterations(),
+            neighbours: self.neighbours,
+        };
+        for o in observers.iter_mut() {
+            o.on_frame(self.world, &frame)?;
+        }
+        Ok(())
     }
 }

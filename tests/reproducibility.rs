@@ -10,11 +10,13 @@ use gamenav::controller::Method;
 use gamenav::sim::{Frame, Observer};
 use gamenav::world::World;
 
-/// Hashes every frame's positions, velocities and velocity targets, bit for bit.
+/// Hashes every frame's positions, velocities and velocity targets, bit for bit, and with
+/// `with_metrics` its metrics and contact counts too.
 #[derive(Default)]
 struct FrameHash {
     h: std::collections::hash_map::DefaultHasher,
     frames: u64,
+    with_metrics: bool,
 }
 
 impl Observer for FrameHash {
@@ -29,6 +31,22 @@ impl Observer for FrameHash {
         for d in f.decisions {
             self.h.write_u64(d.velocity.x.to_bits());
             self.h.write_u64(d.velocity.y.to_bits());
+        }
+        if self.with_metrics {
+            let m = &f.metrics;
+            for x in [
+                m.cohesion,
+                m.connectivity,
+                m.nearest_obstacle_mean,
+                m.nearest_obstacle_min,
+                m.distance_to_goal,
+                m.mean_speed,
+            ] {
+                self.h.write_u64(x.to_bits());
+            }
+            self.h.write_u8(m.reached as u8);
+            self.h.write_u32(f.contacts.started);
+            self.h.write_u32(f.contacts.robot_robot);
         }
         Ok(())
     }
@@ -178,44 +196,6 @@ World(
     }
 }
 
-/// Every frame's positions, velocities, decisions, metrics and contacts.
-#[derive(Default)]
-struct FullHash {
-    h: std::collections::hash_map::DefaultHasher,
-    frames: u64,
-}
-
-impl Observer for FullHash {
-    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
-        self.frames += 1;
-        self.h.write_u64(f.step);
-        for (p, v) in f.positions.iter().zip(f.velocities) {
-            for x in [p.x, p.y, v.x, v.y] {
-                self.h.write_u64(x.to_bits());
-            }
-        }
-        for d in f.decisions {
-            self.h.write_u64(d.velocity.x.to_bits());
-            self.h.write_u64(d.velocity.y.to_bits());
-        }
-        let m = &f.metrics;
-        for x in [
-            m.cohesion,
-            m.connectivity,
-            m.nearest_obstacle_mean,
-            m.nearest_obstacle_min,
-            m.distance_to_goal,
-            m.mean_speed,
-        ] {
-            self.h.write_u64(x.to_bits());
-        }
-        self.h.write_u8(m.reached as u8);
-        self.h.write_u32(f.contacts.started);
-        self.h.write_u32(f.contacts.robot_robot);
-        Ok(())
-    }
-}
-
 #[test]
 fn physics_alongside_the_frame_changes_no_frame() {
     // 80 robots in a 10 x 8 grid with sensor noise (some touch); one world runs to its step
@@ -246,7 +226,10 @@ World(
         let run = |alongside: bool| {
             let mut sim = gamenav::sim::Simulation::with(w.clone(), Method::Game, 0.1);
             sim.set_physics_alongside(alongside);
-            let mut h = FullHash::default();
+            let mut h = FrameHash {
+                with_metrics: true,
+                ..Default::default()
+            };
             sim.run(w.max_steps, &mut [&mut h]).unwrap();
             (h.h.finish(), h.frames)
         };

@@ -308,12 +308,7 @@ struct Response {
 
 impl<'a> Game<'a> {
     fn new(params: &'a GameParams, obs: &'a Observation) -> Self {
-        Self::with_goal(params, obs, obs.goal)
-    }
-
-    /// The game of `obs` with `goal` in place of the robot's goal.
-    fn with_goal(params: &'a GameParams, obs: &'a Observation, goal: Vec2) -> Self {
-        Self::build(params, obs, goal, usize::MAX)
+        Self::build(params, obs, obs.goal, usize::MAX)
     }
 
     /// The game of `obs` with `goal` as the robot's goal, for robot i's own best response
