@@ -93,7 +93,7 @@ impl Meter {
     }
 
     /// Iterations of the sparse eigensolver at the last frame (0 when the dense solver or
-    /// the connected-components test answered).
+    /// the connected-components test answered, or the graph was the previous frame's).
     pub fn last_eigensolver_iterations(&self) -> u32 {
         self.connectivity.last_iterations
     }
@@ -334,7 +334,9 @@ pub const EIGEN_MAX_ITERATIONS: u32 = 5000;
 
 /// lambda2 of the sensing graph, warm-started from the previous frame's Fiedler vector.
 ///
-/// A disconnected graph has lambda2 = 0 exactly (found by a breadth-first search). Otherwise
+/// lambda2 is a function of the graph alone (the edges are unweighted), so a frame whose
+/// sensing graph is the previous frame's gets the previous answer without solving: in a
+/// team moving in formation most frames do. A disconnected graph has lambda2 = 0 exactly (found by a breadth-first search). Otherwise
 /// the sparse solver is LOBPCG with one vector (Knyazev 2001) on the complement of the
 /// constant vector (the Laplacian's null space), with the Jacobi preconditioner: every
 /// iteration one sparse product L w over the neighbour lists and a 3 x 3 Rayleigh-Ritz
@@ -343,6 +345,8 @@ pub const EIGEN_MAX_ITERATIONS: u32 = 5000;
 /// elongated team).
 #[derive(Debug, Default)]
 struct Connectivity {
+    /// The graph of the last frame solved for, and its lambda2.
+    last: Option<(Neighbours, f64)>,
     fiedler: Vec<f64>,
     work: LobpcgWork,
     last_iterations: u32,
@@ -408,6 +412,25 @@ impl Connectivity {
         if n < 2 {
             return 0.0;
         }
+        if let Some((g, lambda2)) = &self.last
+            && g == graph
+        {
+            return *lambda2;
+        }
+        let lambda2 = self.solve(positions, graph);
+        match &mut self.last {
+            Some((g, l)) => {
+                g.clone_from(graph);
+                *l = lambda2;
+            }
+            None => self.last = Some((graph.clone(), lambda2)),
+        }
+        lambda2
+    }
+
+    /// lambda2 of `graph` (of at least two robots at `positions`), solved.
+    fn solve(&mut self, positions: &[Vec2], graph: &Neighbours) -> f64 {
+        let n = positions.len();
         if n <= DENSE_CONNECTIVITY_MAX {
             return dense_lambda2(graph);
         }
@@ -474,11 +497,12 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -
 /// Team size from which the sparse solver's preconditioner is the aggregation multigrid
 /// V-cycle of L + sigma I (see [`crate::amg`]) instead of the diagonal (Jacobi). Cold, the
 /// multigrid one needs 4 to 12 times fewer iterations from 300 robots up
-/// (`cargo test --release --lib lambda2_preconditioners -- --nocapture`); warm-started from
-/// the previous frame, Jacobi needs about 14 at 1,000 robots, and building the hierarchy
-/// every frame does not pay there (bench at 1,000 robots: full RTF 39.2 with Jacobi, 34.5
-/// with multigrid); at 10,000 it cuts 234 iterations a frame to 26.
-pub const MULTIGRID_FROM: usize = 1500;
+/// (`cargo test --release --lib lambda2_preconditioners -- --nocapture`). Only frames whose
+/// graph changed are solved: in the 1,000-robot bench swarm over 60 simulated s, 304 of 600
+/// frames, warm-started, in 108 iterations each with Jacobi and 20 with multigrid (the run
+/// took 1.51 s against 1.38 s, medians of five alternated); at 400 robots 1.13 s against
+/// 1.08 s; at 10,000 multigrid cuts the iterations tenfold.
+pub const MULTIGRID_FROM: usize = 400;
 
 /// [`lobpcg_lambda2`] with the multigrid preconditioner or the Jacobi one.
 fn lobpcg_lambda2_with(
@@ -831,6 +855,51 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A frame whose sensing graph is the previous frame's reuses its lambda2 (no solve, the
+    /// same answer a solve gives); a frame whose graph differs in one edge is solved again.
+    #[test]
+    fn lambda2_of_an_unchanged_graph_is_reused() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut team = random_team(&mut rng, 300, 1.5);
+        let mut c = Connectivity::default();
+        let first = c.lambda2(&team, &Neighbours::new(&team, 2.3));
+        assert!(c.last_iterations > 0);
+        // The whole team translated: the same graph.
+        for p in team.iter_mut() {
+            *p += v2(0.37, -0.21);
+        }
+        let graph = Neighbours::new(&team, 2.3);
+        let again = c.lambda2(&team, &graph);
+        assert_eq!(c.last_iterations, 0, "an unchanged graph was solved again");
+        assert_eq!(again, first);
+        let dense = algebraic_connectivity_dense(&team, 2.3);
+        assert!((again - dense).abs() < 1e-6 * dense, "{again} vs {dense}");
+        // One edge fewer: robot 0's farthest neighbour moved just out of range.
+        let j = *graph
+            .of(0)
+            .iter()
+            .max_by(|&&a, &&b| {
+                let d = |k: u32| (team[k as usize] - team[0]).norm();
+                d(a).total_cmp(&d(b))
+            })
+            .expect("robot 0 has neighbours") as usize;
+        let u = (team[j] - team[0]).normalize();
+        team[j] = team[0] + u * 2.31;
+        let changed = Neighbours::new(&team, 2.3);
+        assert_ne!(changed, graph);
+        let solved = c.lambda2(&team, &changed);
+        let dense = algebraic_connectivity_dense(&team, 2.3);
+        assert!(
+            dense == 0.0 && solved == 0.0 || c.last_iterations > 0,
+            "a changed graph was not solved"
+        );
+        assert!(
+            (solved - dense).abs() < 1e-6 * dense.max(1e-12),
+            "{solved} vs {dense}"
+        );
     }
 
     /// The multigrid preconditioner against the Jacobi one (and, at 300 robots, the dense

@@ -183,7 +183,7 @@ impl Grid {
 
 /// Every robot's neighbours within a range, in compressed rows: computed once per frame and
 /// shared by the next step's sensing and this frame's connectivity graph.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Neighbours {
     start: Vec<usize>,
     list: Vec<u32>,
