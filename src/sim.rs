@@ -34,14 +34,15 @@ pub struct Frame<'a> {
     /// Contacts during this step's physics steps.
     pub contacts: &'a ContactReport,
     /// Iterations the sparse eigensolver took for this frame's connectivity (0 when the
-    /// dense solver or the connected-components test answered).
+    /// dense solver or the connected-components test answered, or the sensing graph was the
+    /// previous frame's).
     pub eigensolver_iterations: u32,
     /// Every robot's neighbours within sensing distance at this frame's positions.
     pub neighbours: &'a sensing::Neighbours,
 }
 
-/// Receives every frame of a run.
-pub trait Observer {
+/// Receives every frame of a run (on whichever thread shows the frame).
+pub trait Observer: Send {
     /// Called once per frame, in order.
     fn on_frame(&mut self, world: &World, frame: &Frame) -> anyhow::Result<()>;
 }
@@ -97,16 +98,18 @@ pub struct Simulation {
 }
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
-/// worth the scheduling. Measured in the bench swarm (`bench --seconds 30 --repeats 1`, the
-/// two settings alternated, two rounds): solved one after another, 100 robots ran at RTF
-/// 408 / 421 against 283 / 272 in parallel, 400 at 81 / 87 against 69 / 74; at 600 parallel
-/// won (60 / 53 against 37 / 47), and at 1,000 (36 / 29 against 23 / 25).
-pub const PARALLEL_GAMES_FROM: usize = 500;
+/// worth the scheduling. Measured on the bench swarm (`run` of `bench --world-text N`
+/// without recording, 300 simulated s, the settings alternated, medians of five; the run on
+/// rayon's threads): at 100 robots both take 0.80 s; at 200, 0.75 s one after another
+/// against 0.72 s in parallel; at 400, 1.13 s against 0.92 s.
+pub const PARALLEL_GAMES_FROM: usize = 200;
 
-/// Team size from which the physics of a step runs on a thread of its own while the frame
-/// is measured and shown (below, a thread per step costs more than it saves: at 100 robots
-/// a physics step takes about 0.1 ms).
-pub const PHYSICS_ALONGSIDE_FROM: usize = 500;
+/// Team size from which the physics of a step runs beside the frame's measuring and
+/// showing, on the other thread. Measured as for [`PARALLEL_GAMES_FROM`]: at 200 robots it
+/// costs more than it saves (0.75 s against 0.72 s; a physics step takes about 0.2 ms); at
+/// 400 it saves a little (0.88 s against 0.92 s), at 1,000 a fifth (1.27 s against 1.60 s
+/// for 60 simulated s).
+pub const PHYSICS_ALONGSIDE_FROM: usize = 400;
 
 /// A robot's own random stream for one step of one of the run's streams: a pure function
 /// of (stream seed, step, robot), so results do not depend on the order robots are visited.
@@ -390,6 +393,17 @@ impl Simulation {
         max_steps: u64,
         observers: &mut [&mut dyn Observer],
     ) -> anyhow::Result<()> {
+        // The whole run on one of rayon's threads: the step's parallel work (the games, the
+        // physics beside the frame) is then handed between two threads that are already
+        // awake, not from a thread outside the pool that must sleep and be woken each time.
+        rayon::scope(|_| self.run_in_pool(max_steps, observers))
+    }
+
+    fn run_in_pool(
+        &mut self,
+        max_steps: u64,
+        observers: &mut [&mut dyn Observer],
+    ) -> anyhow::Result<()> {
         let large = self
             .alongside
             .unwrap_or(self.positions.len() >= PHYSICS_ALONGSIDE_FROM);
@@ -462,16 +476,17 @@ impl Simulation {
         observers: &mut [&mut dyn Observer],
     ) -> anyhow::Result<ContactReport> {
         let (physics, showing) = self.split();
-        std::thread::scope(|scope| {
-            let stepping = scope.spawn(|| {
+        // On rayon's threads (kept from step to step, and otherwise idle now), not a thread
+        // spawned per step.
+        let (shown, stepped) = rayon::join(
+            || showing.show(observers),
+            || {
                 physics.set_targets(targets);
                 physics.step_control()
-            });
-            let shown = showing.show(observers);
-            let stepped = stepping.join().expect("the physics thread panicked");
-            shown?;
-            Ok(stepped?)
-        })
+            },
+        );
+        shown?;
+        Ok(stepped?)
     }
 }
 
