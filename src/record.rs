@@ -203,6 +203,112 @@ pub struct Recorder {
     contacts_shown: bool,
     /// The constant reference lines (R, T).
     constants: (f64, f64),
+    /// The robots' and the metrics' rows since they were last sent.
+    pending: Pending,
+}
+
+/// The per-frame rows of the robots and of the metric series, kept for up to
+/// [`FLUSH_EVERY`] frames and sent as columns (a chunk per entity): far less work per frame
+/// than a log call per entity and frame, for the recorder and for Rerun's batcher.
+#[derive(Default)]
+struct Pending {
+    /// The current frame's step and simulated time.
+    now: (i64, f64),
+    /// Each frame's step and simulated time, for the robots' rows.
+    steps: Vec<i64>,
+    times: Vec<f64>,
+    /// Robots per frame.
+    counts: Vec<usize>,
+    /// Every frame's positions and velocity arrows, one after another.
+    positions: Vec<[f32; 2]>,
+    arrows: Vec<[f32; 2]>,
+    /// The scalar series (entity path, rows), in the order first met.
+    series: Vec<(&'static str, Series)>,
+}
+
+/// One scalar series' rows: (step, simulated time, value).
+#[derive(Default)]
+struct Series {
+    steps: Vec<i64>,
+    times: Vec<f64>,
+    values: Vec<f64>,
+}
+
+impl Pending {
+    /// Begins the frame at `step` and simulated `time`.
+    fn frame(&mut self, step: u64, time: f64) {
+        self.now = (step as i64, time);
+    }
+
+    /// The robots' rows of the current frame: positions and velocity arrows.
+    fn robots(&mut self, positions: &[[f32; 2]], arrows: impl Iterator<Item = [f32; 2]>) {
+        self.steps.push(self.now.0);
+        self.times.push(self.now.1);
+        self.counts.push(positions.len());
+        self.positions.extend_from_slice(positions);
+        self.arrows.extend(arrows);
+    }
+
+    /// Adds `x` to the series at `path` at the current frame.
+    fn scalar(&mut self, path: &'static str, x: f64) {
+        let (step, time) = self.now;
+        let k = match self.series.iter().position(|(p, _)| *p == path) {
+            Some(k) => k,
+            None => {
+                self.series.push((path, Series::default()));
+                self.series.len() - 1
+            }
+        };
+        let s = &mut self.series[k].1;
+        s.steps.push(step);
+        s.times.push(time);
+        s.values.push(x);
+    }
+
+    /// Sends every row kept as columns, and forgets them.
+    fn send(&mut self, rec: &rerun::RecordingStream) -> anyhow::Result<()> {
+        let clocks = |steps: &[i64], times: &[f64]| {
+            [
+                rerun::TimeColumn::new_sequence("step", steps.iter().copied()),
+                rerun::TimeColumn::new_duration_secs("sim_time", times.iter().copied()),
+            ]
+        };
+        if !self.steps.is_empty() {
+            rec.send_columns(
+                "world/robots",
+                clocks(&self.steps, &self.times),
+                rerun::Points2D::update_fields()
+                    .with_positions(self.positions.iter().copied())
+                    .columns(self.counts.iter().copied())?,
+            )?;
+            rec.send_columns(
+                "world/velocities",
+                clocks(&self.steps, &self.times),
+                rerun::Arrows2D::update_fields()
+                    .with_vectors(self.arrows.iter().copied())
+                    .with_origins(self.positions.iter().copied())
+                    .columns(self.counts.iter().copied())?,
+            )?;
+        }
+        for (path, s) in &mut self.series {
+            if !s.steps.is_empty() {
+                rec.send_columns(
+                    *path,
+                    clocks(&s.steps, &s.times),
+                    rerun::Scalars::new(s.values.iter().copied()).columns_of_unit_batches()?,
+                )?;
+            }
+            s.steps.clear();
+            s.times.clear();
+            s.values.clear();
+        }
+        self.steps.clear();
+        self.times.clear();
+        self.counts.clear();
+        self.positions.clear();
+        self.arrows.clear();
+        Ok(())
+    }
 }
 
 /// State of the internals layer: the previous frame's positions and neighbour lists (the
@@ -213,8 +319,12 @@ struct Internals {
     neighbours: crate::sensing::Neighbours,
 }
 
-/// Frames between the recorder's checks that the file is being written.
+/// Frames between the recorder's checks that the file is being written (the rows kept for
+/// sending as columns go out then too).
 const FLUSH_EVERY: u64 = 100;
+
+/// Robot positions kept for sending at most (2 MB; 26 frames of 10,000 robots).
+const PENDING_POSITIONS_MAX: usize = 1 << 18;
 
 /// Frames between the samples of the full paths logged at the last frame.
 const PATH_EVERY: u64 = 5;
@@ -326,6 +436,7 @@ impl Recorder {
             internals: options.internals.then(Internals::default),
             contacts_shown: false,
             constants: (world.game.ideal_distance, world.reach_threshold),
+            pending: Pending::default(),
         };
         if let Err(e) = r.log_static(world, options.spec.as_ref()) {
             r.abandon();
@@ -465,7 +576,7 @@ impl Recorder {
 
     /// Logs the robots' full paths at the last frame, flushes the recording and renames it
     /// into place.
-    pub fn finish(self) -> anyhow::Result<PathBuf> {
+    pub fn finish(mut self) -> anyhow::Result<PathBuf> {
         match self.finish_inner() {
             Ok(()) => {}
             Err(e) => {
@@ -486,14 +597,16 @@ impl Recorder {
     }
 
     /// The full paths and the final flush.
-    fn finish_inner(&self) -> anyhow::Result<()> {
+    fn finish_inner(&mut self) -> anyhow::Result<()> {
         let Some((step, time)) = self.last else {
             return self.flush();
         };
         self.rec.set_time_sequence("step", step as i64);
         self.rec.set_duration_secs("sim_time", time);
         // The reference lines end at the last frame.
-        self.constants()?;
+        self.pending.frame(step, time);
+        self.constants();
+        self.pending.send(&self.rec)?;
         if self.history.len() > 1 {
             let n = self.colors.len();
             self.rec.log(
@@ -593,18 +706,18 @@ impl Recorder {
         Ok(())
     }
 
-    /// The constant reference series at the current time.
-    fn constants(&self) -> anyhow::Result<()> {
+    /// The constant reference series at the current frame.
+    fn constants(&mut self) {
         let (r, t) = self.constants;
-        self.scalar("metrics/cohesion/ideal_R", r)?;
-        self.scalar("metrics/distance_to_goal/threshold_T", t)
+        self.scalar("metrics/cohesion/ideal_R", r);
+        self.scalar("metrics/distance_to_goal/threshold_T", t);
     }
 
-    fn scalar(&self, path: &str, x: f64) -> anyhow::Result<()> {
+    /// A metric's value at the current frame (none where it is not finite).
+    fn scalar(&mut self, path: &'static str, x: f64) {
         if x.is_finite() {
-            self.rec.log(path, &rerun::Scalars::single(x))?;
+            self.pending.scalar(path, x);
         }
-        Ok(())
     }
 }
 
@@ -642,28 +755,14 @@ impl Observer for Recorder {
         rec.set_duration_secs("sim_time", f.time);
         let pos: Vec<[f32; 2]> = f.positions.iter().map(|v| p(*v)).collect();
         // Colours and radii are static (logged once); a frame carries 8 bytes of position
-        // and 16 of velocity arrow per robot.
-        rec.log(
-            "world/robots",
-            &rerun::Points2D::update_fields().with_positions(pos.iter().copied()),
-        )?;
-        rec.log(
-            "world/velocities",
-            // Arrows show the next half second of motion.
-            &rerun::Arrows2D::update_fields()
-                .with_vectors(f.velocities.iter().map(|v| p(*v * 0.5)))
-                .with_origins(pos.iter().copied()),
-        )?;
+        // and 16 of velocity arrow per robot. Arrows show the next half second of motion.
+        self.pending.frame(f.step, f.time);
+        self.pending
+            .robots(&pos, f.velocities.iter().map(|v| p(*v * 0.5)));
         if f.step.is_multiple_of(PATH_EVERY) {
             self.history.push(pos.clone());
         }
         self.last = Some((f.step, f.time));
-        // A write failure (a full disk) surfaces here, within FLUSH_EVERY frames of it,
-        // and ends the run with an error; the partial file is removed.
-        if f.step > 0 && f.step.is_multiple_of(FLUSH_EVERY) {
-            self.flush()
-                .with_context(|| format!("at step {}", f.step))?;
-        }
         self.trail.push_back(pos);
         while self.trail.len() > self.trail_len.max(1) {
             self.trail.pop_front();
@@ -725,25 +824,25 @@ impl Observer for Recorder {
         }
         self.log_internals(world, f)?;
         let m = &f.metrics;
-        self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion)?;
+        self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion);
         // The reference lines R and T are constant: a point every FLUSH_EVERY frames (and at
         // the last) draws the same line.
         if f.step.is_multiple_of(FLUSH_EVERY) {
-            self.constants()?;
+            self.constants();
         }
-        self.scalar("metrics/connectivity", m.connectivity)?;
+        self.scalar("metrics/connectivity", m.connectivity);
         if self.has_obstacles {
-            self.scalar("metrics/nearest_obstacle/mean", m.nearest_obstacle_mean)?;
-            self.scalar("metrics/nearest_obstacle/min", m.nearest_obstacle_min)?;
+            self.scalar("metrics/nearest_obstacle/mean", m.nearest_obstacle_mean);
+            self.scalar("metrics/nearest_obstacle/min", m.nearest_obstacle_min);
         }
-        self.scalar("metrics/distance_to_goal/centroid", m.distance_to_goal)?;
-        self.scalar("metrics/reached", if m.reached { 1.0 } else { 0.0 })?;
-        self.scalar("metrics/mean_speed", m.mean_speed)?;
+        self.scalar("metrics/distance_to_goal/centroid", m.distance_to_goal);
+        self.scalar("metrics/reached", if m.reached { 1.0 } else { 0.0 });
+        self.scalar("metrics/mean_speed", m.mean_speed);
         let c = f.contacts;
-        self.scalar("metrics/contacts/robot_robot", c.robot_robot as f64)?;
-        self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64)?;
-        self.scalar("metrics/contacts/started", c.started as f64)?;
-        self.scalar("metrics/penetration/deepest", c.deepest_penetration)?;
+        self.scalar("metrics/contacts/robot_robot", c.robot_robot as f64);
+        self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64);
+        self.scalar("metrics/contacts/started", c.started as f64);
+        self.scalar("metrics/penetration/deepest", c.deepest_penetration);
         if !f.decisions.is_empty() {
             let n = f.decisions.len() as f64;
             let it: Vec<u32> = f
@@ -754,17 +853,28 @@ impl Observer for Recorder {
             self.scalar(
                 "metrics/game/iterations_mean",
                 it.iter().map(|&x| x as f64).sum::<f64>() / n,
-            )?;
+            );
             self.scalar(
                 "metrics/game/iterations_max",
                 it.iter().copied().max().unwrap_or(0) as f64,
-            )?;
+            );
             let residual = f
                 .decisions
                 .iter()
                 .map(|d| d.diagnostics.nash_residual)
                 .fold(0.0, f64::max);
-            self.scalar("metrics/nash_residual_max", residual)?;
+            self.scalar("metrics/nash_residual_max", residual);
+        }
+        // The rows kept go out as columns; a write failure (a full disk) surfaces here,
+        // within FLUSH_EVERY frames of it, and ends the run with an error; the partial file
+        // is removed.
+        if f.step > 0 && f.step.is_multiple_of(FLUSH_EVERY) {
+            self.pending.send(&self.rec)?;
+            self.flush()
+                .with_context(|| format!("at step {}", f.step))?;
+        } else if self.pending.positions.len() >= PENDING_POSITIONS_MAX {
+            // A large team's rows go out sooner, so they never take much memory.
+            self.pending.send(&self.rec)?;
         }
         Ok(())
     }

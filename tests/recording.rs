@@ -32,10 +32,7 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
     let rrd = dir.path().join("obstacle_field.rrd");
     let world = gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap();
     let step = 37;
-    let mut cap = Capture {
-        step,
-        positions: None,
-    };
+    let mut cap = Capture::at(step);
     let s = gamenav::run_world(world, Some(80), Some(&rrd), &mut [&mut cap]).unwrap();
     assert_eq!(s.steps, 80);
     assert!(rrd.exists());
@@ -75,6 +72,93 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
             "recorded {r:?} vs simulated {e:?}"
         );
     }
+
+    // Every frame has one row of robots (all of them), and every frame's metrics are in
+    // their series, in order, with the values the observers were shown.
+    let out = Command::new(&tools.python)
+        .args(["-c", EVERY_FRAME])
+        .arg(&rrd)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "readback failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines();
+    let robots: Vec<(u64, usize)> = parse_pairs(lines.next().expect("robot rows"));
+    let frames: Vec<u64> = cap.metrics.iter().map(|(k, _)| *k).collect();
+    assert_eq!(frames, (0..=80).collect::<Vec<u64>>());
+    assert_eq!(
+        robots,
+        frames
+            .iter()
+            .map(|&k| (k, expected.len()))
+            .collect::<Vec<_>>(),
+        "robot rows per step"
+    );
+    for (series, metric) in [
+        (
+            "connectivity",
+            (|m| m.connectivity) as fn(&gamenav::metrics::Metrics) -> f64,
+        ),
+        ("mean_speed", |m| m.mean_speed),
+        ("distance_to_goal/centroid", |m| m.distance_to_goal),
+    ] {
+        let line = lines.next().expect("a series");
+        let (name, rows) = line.split_once(' ').expect("name and rows");
+        assert_eq!(name, series);
+        let rows: Vec<(u64, f64)> = parse_pairs(rows);
+        let shown: Vec<(u64, f64)> = cap.metrics.iter().map(|(k, m)| (*k, metric(m))).collect();
+        assert_eq!(rows.len(), shown.len(), "{series}: rows");
+        for ((k, r), (j, e)) in rows.iter().zip(&shown) {
+            assert_eq!(k, j, "{series}: steps");
+            assert!(
+                (r - e).abs() <= 1e-12 * e.abs().max(1.0),
+                "{series} at {k}: {r} vs {e}"
+            );
+        }
+    }
+}
+
+/// Every `/world/robots` row as (step, robots) on one line, then per series
+/// `name (step, value) ...` sorted by step.
+const EVERY_FRAME: &str = r#"
+import sys
+from rerun.experimental import RrdReader
+path = sys.argv[1]
+series = ["connectivity", "mean_speed", "distance_to_goal/centroid"]
+robots, values = [], {s: [] for s in series}
+for chunk in RrdReader(path).stream():
+    if chunk.is_static:
+        continue
+    rb = chunk.to_record_batch()
+    if chunk.entity_path == "/world/robots":
+        col = [n for n in rb.schema.names if n.endswith("Points2D:positions")][0]
+        for s, p in zip(rb.column("step").to_pylist(), rb.column(col).to_pylist()):
+            robots.append((s, len(p)))
+    for name in series:
+        if chunk.entity_path == "/metrics/" + name:
+            col = [n for n in rb.schema.names if n.endswith("Scalars:scalars")][0]
+            for s, v in zip(rb.column("step").to_pylist(), rb.column(col).to_pylist()):
+                values[name].append((s, v[0]))
+print(" ".join(f"{s} {n}" for s, n in sorted(robots)))
+for name in series:
+    print(name, " ".join(f"{s} {v!r}" for s, v in sorted(values[name])))
+"#;
+
+/// Parses whitespace-separated `a b a b ...` into pairs.
+fn parse_pairs<A: std::str::FromStr, B: std::str::FromStr>(s: &str) -> Vec<(A, B)>
+where
+    A::Err: std::fmt::Debug,
+    B::Err: std::fmt::Debug,
+{
+    let t: Vec<&str> = s.split_whitespace().collect();
+    assert!(t.len().is_multiple_of(2), "odd count in {s}");
+    t.chunks(2)
+        .map(|c| (c[0].parse().unwrap(), c[1].parse().unwrap()))
+        .collect()
 }
 
 /// Parses `[[x, y], ...]`.

@@ -67,15 +67,7 @@ fn paper_worlds_reach_their_goals() {
 #[test]
 fn runs_are_deterministic() {
     let path = root().join("worlds/obstacle_field.ron");
-    let a = common::Capture {
-        step: 120,
-        positions: None,
-    };
-    let b = common::Capture {
-        step: 120,
-        positions: None,
-    };
-    let (mut a, mut b) = (a, b);
+    let (mut a, mut b) = (common::Capture::at(120), common::Capture::at(120));
     gamenav::run_world(
         gamenav::world::load(&path).unwrap(),
         Some(120),

@@ -105,10 +105,22 @@ impl Observer for Invariants {
     }
 }
 
-/// Records the positions at one chosen frame.
+/// Records the positions at one chosen frame, and every frame's step and metrics.
 pub struct Capture {
     pub step: u64,
     pub positions: Option<Vec<gamenav::geom::Vec2>>,
+    pub metrics: Vec<(u64, gamenav::metrics::Metrics)>,
+}
+
+impl Capture {
+    /// Captures the positions at `step`.
+    pub fn at(step: u64) -> Self {
+        Self {
+            step,
+            positions: None,
+            metrics: Vec::new(),
+        }
+    }
 }
 
 impl Observer for Capture {
@@ -116,6 +128,7 @@ impl Observer for Capture {
         if f.step == self.step {
             self.positions = Some(f.positions.to_vec());
         }
+        self.metrics.push((f.step, f.metrics));
         Ok(())
     }
 }
