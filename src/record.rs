@@ -1,8 +1,9 @@
 //! The one module that owns rerun: a recorder fed finished frames.
 //!
 //! Layout of a recording (entity paths):
-//! - `world/robots`: disks of the robots' true radius, one colour per robot;
-//!   `world/velocities` arrows; `world/trails` the recent path of each robot;
+//! - `world/robots`: disks of the robots' true radius, one colour per robot, and their
+//!   velocity arrows (whose origins the blueprint maps to the disks' positions);
+//!   `world/trails` the recent path of each robot;
 //! - `world/goal` (and `world/goal/threshold`, the circle of radius T); a moving goal's
 //!   `world/waypoints` (static); `world/obstacles/points` and `world/obstacles/areas` (static);
 //! - `metrics/...`: every metric as a scalar series.
@@ -279,15 +280,12 @@ impl Pending {
                 clocks(&self.steps, &self.times),
                 rerun::Points2D::update_fields()
                     .with_positions(self.positions.iter().copied())
-                    .columns(self.counts.iter().copied())?,
-            )?;
-            rec.send_columns(
-                "world/velocities",
-                clocks(&self.steps, &self.times),
-                rerun::Arrows2D::update_fields()
-                    .with_vectors(self.arrows.iter().copied())
-                    .with_origins(self.positions.iter().copied())
-                    .columns(self.counts.iter().copied())?,
+                    .columns(self.counts.iter().copied())?
+                    .chain(
+                        rerun::Arrows2D::update_fields()
+                            .with_vectors(self.arrows.iter().copied())
+                            .columns(self.counts.iter().copied())?,
+                    ),
             )?;
         }
         for (path, s) in &mut self.series {
@@ -357,16 +355,36 @@ pub fn robot_color(i: usize) -> rerun::Color {
 /// robots' cost terms), hidden until their tab is opened.
 pub fn blueprint() -> Blueprint {
     let plot = |title: &str, origin: &str| TimeSeriesView::new(title).with_origin(origin).into();
+    // The robots' velocity arrows start at the robots: their origins are the robots'
+    // positions, mapped in the viewer rather than written twice per frame.
+    let robots = || {
+        use rerun::blueprint::VisualizableArchetype as _;
+        [
+            rerun::Points2D::update_fields().visualizer(),
+            rerun::Arrows2D::update_fields()
+                .visualizer()
+                .with_mappings([
+                    rerun::blueprint::components::VisualizerComponentMapping::from(
+                        rerun::blueprint::VisualizerComponentMapping::new_source_component(
+                            "Arrows2D:origins",
+                            "Points2D:positions",
+                        ),
+                    ),
+                ]),
+        ]
+    };
     Blueprint::new(
         Horizontal::new([
             Tabs::new([
                 Spatial2DView::new("World")
                     .with_origin("/")
                     .with_contents(["+ /world/**", "- /world/internals/**"])
+                    .with_overrides("world/robots", robots())
                     .into(),
                 Spatial2DView::new("World + game internals")
                     .with_origin("/")
                     .with_contents(["+ /world/**"])
+                    .with_overrides("world/robots", robots())
                     .into(),
             ])
             .into(),
@@ -513,7 +531,7 @@ impl Recorder {
                 .with_colors(self.colors.iter().copied()),
         )?;
         rec.log_static(
-            "world/velocities",
+            "world/robots",
             &rerun::Arrows2D::update_fields()
                 .with_radii([0.02_f32])
                 .with_colors(self.colors.iter().copied()),
