@@ -183,7 +183,9 @@ pub const COHESION_MAX_RELATIVE_ERROR: f64 = 2.1e-4;
 /// frame's order, so re-sorting the slightly moved projections is nearly linear.
 #[derive(Debug, Default)]
 struct Cohesion {
-    orders: Vec<Vec<u32>>,
+    /// Per direction, the robots in the previous frame's order of their projections, each
+    /// with its projection (the sort moves the pairs, with no lookups through the index).
+    orders: Vec<Vec<(f64, u32)>>,
 }
 
 impl Cohesion {
@@ -193,7 +195,7 @@ impl Cohesion {
             return cohesion(positions);
         }
         if self.orders.len() != COHESION_DIRECTIONS || self.orders[0].len() != n {
-            self.orders = vec![(0..n as u32).collect(); COHESION_DIRECTIONS];
+            self.orders = vec![(0..n as u32).map(|i| (0.0, i)).collect(); COHESION_DIRECTIONS];
         }
         use rayon::prelude::*;
         let sums: Vec<f64> = self
@@ -203,12 +205,14 @@ impl Cohesion {
             .map(|(k, order)| {
                 let angle = (k as f64 + 0.5) * std::f64::consts::PI / COHESION_DIRECTIONS as f64;
                 let u = Vec2::new(angle.cos(), angle.sin());
-                let a: Vec<f64> = positions.iter().map(|p| p.dot(&u)).collect();
-                sort_by_key(order, &a);
+                for (a, i) in order.iter_mut() {
+                    *a = positions[*i as usize].dot(&u);
+                }
+                sort_keyed(order);
                 order
                     .iter()
                     .enumerate()
-                    .map(|(m, &i)| a[i as usize] * (2.0 * m as f64 - n as f64 + 1.0))
+                    .map(|(m, &(a, _))| a * (2.0 * m as f64 - n as f64 + 1.0))
                     .sum::<f64>()
             })
             .collect();
@@ -218,10 +222,10 @@ impl Cohesion {
     }
 }
 
-/// Sorts `order` by `key[order[m]]` (ties by index): insertion sort while that stays cheap
+/// Sorts (key, index) pairs by key, ties by index: insertion sort while that stays cheap
 /// (the order is nearly right: the previous frame's), a full sort otherwise.
-fn sort_by_key(order: &mut [u32], key: &[f64]) {
-    let less = |a: u32, b: u32| (key[a as usize], a) < (key[b as usize], b);
+fn sort_keyed(order: &mut [(f64, u32)]) {
+    let less = |a: (f64, u32), b: (f64, u32)| a < b;
     let mut budget = 16 * order.len();
     for m in 1..order.len() {
         let x = order[m];
@@ -231,9 +235,7 @@ fn sort_by_key(order: &mut [u32], key: &[f64]) {
             j -= 1;
             if budget == 0 {
                 order[j] = x;
-                order.sort_unstable_by(|&a, &b| {
-                    key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b))
-                });
+                order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
                 return;
             }
             budget -= 1;
