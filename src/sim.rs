@@ -267,8 +267,9 @@ impl Simulation {
         sim
     }
 
-    /// Runs the physics of each step on a thread of its own while the frame is measured and
-    /// shown (`true`), or after it (`false`), whatever the team size: the frames are the
+    /// Runs the physics of each step beside the frame's measuring and showing, on the other
+    /// of rayon's threads when it is free (`true`), or after it (`false`), whatever the team
+    /// size: the frames are the
     /// same either way (tested); only the time differs.
     pub fn set_physics_alongside(&mut self, alongside: bool) {
         self.alongside = Some(alongside);
@@ -385,9 +386,9 @@ impl Simulation {
     ///
     /// A control step: every robot senses and decides on the current snapshot (frame t),
     /// then every robot moves. Frame t is measured and shown to the observers while the
-    /// physics of step t runs: on large teams on a thread of its own (the physics is
-    /// sequential, and the connectivity solver mostly so), which changes nothing but the
-    /// time it takes.
+    /// physics of step t runs: on large teams on the other of rayon's threads (the physics
+    /// is sequential, and the connectivity solver mostly so), which changes nothing but the
+    /// time it takes. Observers are called on whichever thread runs the loop.
     pub fn run(
         &mut self,
         max_steps: u64,
@@ -468,8 +469,8 @@ impl Simulation {
         self.split().1.show(observers)
     }
 
-    /// [`Self::show`] while the physics steps with `targets` on another thread; returns the
-    /// step's contacts.
+    /// [`Self::show`] while the physics steps with `targets` (`rayon::join`: on the other
+    /// thread when it is free); returns the step's contacts.
     fn show_while_stepping(
         &mut self,
         targets: &[Vec2],
