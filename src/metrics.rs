@@ -225,12 +225,11 @@ impl Cohesion {
 /// Sorts (key, index) pairs by key, ties by index: insertion sort while that stays cheap
 /// (the order is nearly right: the previous frame's), a full sort otherwise.
 fn sort_keyed(order: &mut [(f64, u32)]) {
-    let less = |a: (f64, u32), b: (f64, u32)| a < b;
     let mut budget = 16 * order.len();
     for m in 1..order.len() {
         let x = order[m];
         let mut j = m;
-        while j > 0 && less(x, order[j - 1]) {
+        while j > 0 && x < order[j - 1] {
             order[j] = order[j - 1];
             j -= 1;
             if budget == 0 {
@@ -338,9 +337,11 @@ pub const EIGEN_MAX_ITERATIONS: u32 = 5000;
 ///
 /// lambda2 is a function of the graph alone (the edges are unweighted), so a frame whose
 /// sensing graph is the previous frame's gets the previous answer without solving: in a
-/// team moving in formation most frames do. A disconnected graph has lambda2 = 0 exactly (found by a breadth-first search). Otherwise
-/// the sparse solver is LOBPCG with one vector (Knyazev 2001) on the complement of the
-/// constant vector (the Laplacian's null space), with the Jacobi preconditioner: every
+/// team moving in formation most frames do. A disconnected graph has lambda2 = 0 exactly
+/// (found by a breadth-first search). Otherwise the sparse solver is LOBPCG with one vector
+/// (Knyazev 2001) on the complement of the constant vector (the Laplacian's null space),
+/// preconditioned by the diagonal (Jacobi) or, from [`MULTIGRID_FROM`] robots, a multigrid
+/// V-cycle: every
 /// iteration one sparse product L w over the neighbour lists and a 3 x 3 Rayleigh-Ritz
 /// problem. Its start is the previous frame's Fiedler vector, or, at the first frame, the
 /// robots' coordinate along the team's long axis (the shape of the Fiedler vector of an

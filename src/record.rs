@@ -197,7 +197,6 @@ pub struct Recorder {
     has_obstacles: bool,
     /// Every `PATH_EVERY`-th frame's positions, for the full paths drawn at the end.
     history: Vec<Vec<[f32; 2]>>,
-    last: Option<(u64, f64)>,
     /// The game's internals layer, when recorded.
     internals: Option<Internals>,
     /// Contact markers are on screen (logged at the last frame; cleared at the next).
@@ -213,8 +212,8 @@ pub struct Recorder {
 /// than a log call per entity and frame, for the recorder and for Rerun's batcher.
 #[derive(Default)]
 struct Pending {
-    /// The current frame's step and simulated time.
-    now: (i64, f64),
+    /// The current (last begun) frame's step and simulated time.
+    now: Option<(u64, f64)>,
     /// Each frame's step and simulated time, for the robots' rows.
     steps: Vec<i64>,
     times: Vec<f64>,
@@ -238,13 +237,16 @@ struct Series {
 impl Pending {
     /// Begins the frame at `step` and simulated `time`.
     fn frame(&mut self, step: u64, time: f64) {
-        self.now = (step as i64, time);
+        self.now = Some((step, time));
     }
 
     /// The robots' rows of the current frame: positions and velocity arrows.
     fn robots(&mut self, positions: &[[f32; 2]], arrows: impl Iterator<Item = [f32; 2]>) {
-        self.steps.push(self.now.0);
-        self.times.push(self.now.1);
+        let Some((step, time)) = self.now else {
+            return;
+        };
+        self.steps.push(step as i64);
+        self.times.push(time);
         self.counts.push(positions.len());
         self.positions.extend_from_slice(positions);
         self.arrows.extend(arrows);
@@ -252,7 +254,9 @@ impl Pending {
 
     /// Adds `x` to the series at `path` at the current frame.
     fn scalar(&mut self, path: &'static str, x: f64) {
-        let (step, time) = self.now;
+        let Some((step, time)) = self.now else {
+            return;
+        };
         let k = match self.series.iter().position(|(p, _)| *p == path) {
             Some(k) => k,
             None => {
@@ -261,7 +265,7 @@ impl Pending {
             }
         };
         let s = &mut self.series[k].1;
-        s.steps.push(step);
+        s.steps.push(step as i64);
         s.times.push(time);
         s.values.push(x);
     }
@@ -450,7 +454,6 @@ impl Recorder {
             radius: world.team.radius as f32,
             has_obstacles: !world.obstacles.is_empty(),
             history: Vec::new(),
-            last: None,
             internals: options.internals.then(Internals::default),
             contacts_shown: false,
             constants: (world.game.ideal_distance, world.reach_threshold),
@@ -616,13 +619,12 @@ impl Recorder {
 
     /// The full paths and the final flush.
     fn finish_inner(&mut self) -> anyhow::Result<()> {
-        let Some((step, time)) = self.last else {
+        let Some((step, time)) = self.pending.now else {
             return self.flush();
         };
         self.rec.set_time_sequence("step", step as i64);
         self.rec.set_duration_secs("sim_time", time);
         // The reference lines end at the last frame.
-        self.pending.frame(step, time);
         self.constants();
         self.pending.send(&self.rec)?;
         if self.history.len() > 1 {
@@ -773,14 +775,13 @@ impl Observer for Recorder {
         rec.set_duration_secs("sim_time", f.time);
         let pos: Vec<[f32; 2]> = f.positions.iter().map(|v| p(*v)).collect();
         // Colours and radii are static (logged once); a frame carries 8 bytes of position
-        // and 16 of velocity arrow per robot. Arrows show the next half second of motion.
+        // and 8 of velocity arrow per robot. Arrows show the next half second of motion.
         self.pending.frame(f.step, f.time);
         self.pending
             .robots(&pos, f.velocities.iter().map(|v| p(*v * 0.5)));
         if f.step.is_multiple_of(PATH_EVERY) {
             self.history.push(pos.clone());
         }
-        self.last = Some((f.step, f.time));
         self.trail.push_back(pos);
         while self.trail.len() > self.trail_len.max(1) {
             self.trail.pop_front();

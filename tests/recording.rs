@@ -51,18 +51,8 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
         String::from_utf8_lossy(&verify.stderr)
     );
 
-    let out = Command::new(&tools.python)
-        .args(["-c", READBACK])
-        .arg(&rrd)
-        .arg(step.to_string())
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "readback failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let recorded: Vec<[f64; 2]> = serde_json_lite(&String::from_utf8_lossy(&out.stdout));
+    let out = tools.python(READBACK, [rrd.as_os_str(), step.to_string().as_ref()]);
+    let recorded: Vec<[f64; 2]> = serde_json_lite(&out);
     let expected = cap.positions.expect("frame captured");
     assert_eq!(recorded.len(), expected.len());
     for (r, e) in recorded.iter().zip(&expected) {
@@ -75,17 +65,7 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
 
     // Every frame has one row of robots (all of them), and every frame's metrics are in
     // their series, in order, with the values the observers were shown.
-    let out = Command::new(&tools.python)
-        .args(["-c", EVERY_FRAME])
-        .arg(&rrd)
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "readback failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = tools.python(EVERY_FRAME, [&rrd]);
     let mut lines = text.lines();
     let robots: Vec<(u64, usize)> = parse_pairs(lines.next().expect("robot rows"));
     let frames: Vec<u64> = cap.metrics.iter().map(|(k, _)| *k).collect();
@@ -241,17 +221,7 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
         "--out",
         rrd.to_str().unwrap(),
     ]);
-    let out = Command::new(&tools.python)
-        .args(["-c", PROPERTIES_AND_COSTS])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = tools.python(PROPERTIES_AND_COSTS, [&rrd]);
     let spec = text.lines().find_map(|l| l.strip_prefix("SPEC ")).unwrap();
     let world_text = std::fs::read_to_string(&world).unwrap();
     let hash = format!("{:016x}", gamenav::record::fnv1a(world_text.as_bytes()));

@@ -140,6 +140,28 @@ pub struct RerunTools {
     pub python: PathBuf,
 }
 
+impl RerunTools {
+    /// Runs `script` with the SDK's Python on `args`; its standard output (the test fails if
+    /// the script does).
+    pub fn python<A: AsRef<std::ffi::OsStr>>(
+        &self,
+        script: &str,
+        args: impl IntoIterator<Item = A>,
+    ) -> String {
+        let out = std::process::Command::new(&self.python)
+            .args(["-c", script])
+            .args(args)
+            .output()
+            .expect("python runs");
+        assert!(
+            out.status.success(),
+            "the Python script failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+}
+
 /// Finds the Rerun tools. Under CI (`CI=true`) their absence fails the test; elsewhere the
 /// test is skipped with a message saying how to install them.
 pub fn rerun_tools() -> Option<RerunTools> {
