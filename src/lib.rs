@@ -9,6 +9,7 @@
 mod amg;
 pub mod bench;
 pub mod controller;
+pub mod crew;
 pub mod eval;
 pub mod geom;
 pub mod metrics;

@@ -33,12 +33,20 @@ pub struct Metrics {
 pub struct Meter {
     cohesion: Cohesion,
     connectivity: Connectivity,
+    /// Whether to compute on one thread only (the same answers).
+    serial: bool,
 }
 
 impl Meter {
     /// A meter with nothing to warm-start from.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Whether large teams' metrics may use rayon's threads (the default), or one thread
+    /// only; the answers are the same.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.serial = !parallel;
     }
 
     /// The metrics of a frame; `neighbours` are the robots' neighbours within the sensing
@@ -64,8 +72,10 @@ impl Meter {
             let Self {
                 cohesion,
                 connectivity,
+                serial,
             } = self;
-            if positions.len() >= PARALLEL_METRICS_FROM {
+            cohesion.serial = *serial;
+            if positions.len() >= PARALLEL_METRICS_FROM && !*serial {
                 rayon::join(
                     || cohesion.mean_pairwise_distance(positions),
                     || connectivity.percentage(positions, neighbours),
@@ -186,6 +196,8 @@ struct Cohesion {
     /// Per direction, the robots in the previous frame's order of their projections, each
     /// with its projection (the sort moves the pairs, with no lookups through the index).
     orders: Vec<Vec<(f64, u32)>>,
+    /// On one thread only.
+    serial: bool,
 }
 
 impl Cohesion {
@@ -197,25 +209,29 @@ impl Cohesion {
         if self.orders.len() != COHESION_DIRECTIONS || self.orders[0].len() != n {
             self.orders = vec![(0..n as u32).map(|i| (0.0, i)).collect(); COHESION_DIRECTIONS];
         }
-        use rayon::prelude::*;
-        let sums: Vec<f64> = self
-            .orders
-            .par_iter_mut()
-            .enumerate()
-            .map(|(k, order)| {
-                let angle = (k as f64 + 0.5) * std::f64::consts::PI / COHESION_DIRECTIONS as f64;
-                let u = Vec2::new(angle.cos(), angle.sin());
-                for (a, i) in order.iter_mut() {
-                    *a = positions[*i as usize].dot(&u);
-                }
-                sort_keyed(order);
-                order
-                    .iter()
-                    .enumerate()
-                    .map(|(m, &(a, _))| a * (2.0 * m as f64 - n as f64 + 1.0))
-                    .sum::<f64>()
-            })
-            .collect();
+        let direction = |(k, order): (usize, &mut Vec<(f64, u32)>)| {
+            let angle = (k as f64 + 0.5) * std::f64::consts::PI / COHESION_DIRECTIONS as f64;
+            let u = Vec2::new(angle.cos(), angle.sin());
+            for (a, i) in order.iter_mut() {
+                *a = positions[*i as usize].dot(&u);
+            }
+            sort_keyed(order);
+            order
+                .iter()
+                .enumerate()
+                .map(|(m, &(a, _))| a * (2.0 * m as f64 - n as f64 + 1.0))
+                .sum::<f64>()
+        };
+        let sums: Vec<f64> = if self.serial {
+            self.orders.iter_mut().enumerate().map(direction).collect()
+        } else {
+            use rayon::prelude::*;
+            self.orders
+                .par_iter_mut()
+                .enumerate()
+                .map(direction)
+                .collect()
+        };
         let total =
             sums.iter().sum::<f64>() * std::f64::consts::PI / (2.0 * COHESION_DIRECTIONS as f64);
         total / (n as f64 * (n as f64 - 1.0) / 2.0)

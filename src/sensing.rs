@@ -195,6 +195,15 @@ const PARALLEL_NEIGHBOURS_FROM: usize = 2048;
 impl Neighbours {
     /// The neighbours of every robot within `range`, through a [`Grid`].
     pub fn new(positions: &[Vec2], range: f64) -> Self {
+        Self::build(positions, range, None)
+    }
+
+    /// [`Neighbours::new`], the robots' rows shared with the crew's helper.
+    pub fn new_shared(positions: &[Vec2], range: f64, crew: &mut crate::crew::Crew) -> Self {
+        Self::build(positions, range, Some(crew))
+    }
+
+    fn build(positions: &[Vec2], range: f64, crew: Option<&mut crate::crew::Crew>) -> Self {
         let grid = Grid::new(positions, range);
         let n = positions.len();
         let rows = |range_of_robots: std::ops::Range<usize>| {
@@ -208,7 +217,9 @@ impl Neighbours {
             }
             (list, lengths)
         };
-        let parts: Vec<(Vec<u32>, Vec<usize>)> = if n >= PARALLEL_NEIGHBOURS_FROM {
+        let parts: Vec<(Vec<u32>, Vec<usize>)> = if let Some(crew) = crew {
+            crew.map_chunks(n, n.div_ceil(8).max(16), rows)
+        } else if n >= PARALLEL_NEIGHBOURS_FROM {
             use rayon::prelude::*;
             let chunk = n.div_ceil(rayon::current_num_threads() * 4).max(256);
             (0..n.div_ceil(chunk))
@@ -286,28 +297,66 @@ pub fn observe_among(
     robot_goals: Option<&[Vec2]>,
     sensing_distance: f64,
 ) -> Observation {
+    let mut obs = Observation::default();
+    observe_into(
+        positions,
+        velocities,
+        neighbours,
+        obstacles,
+        index,
+        i,
+        goal,
+        robot_goals,
+        sensing_distance,
+        &mut obs,
+    );
+    obs
+}
+
+/// [`observe_among`] into `obs`, reusing its allocations (a step senses once per robot).
+#[allow(clippy::too_many_arguments)]
+pub fn observe_into(
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    neighbours: &[u32],
+    obstacles: &[Shape],
+    index: Option<&ObstacleIndex>,
+    i: usize,
+    goal: Vec2,
+    robot_goals: Option<&[Vec2]>,
+    sensing_distance: f64,
+    obs: &mut Observation,
+) {
     let p = positions[i];
-    let within = |o: &&Shape| o.signed_distance(p) <= sensing_distance;
-    let sensed: Vec<&Shape> = match index {
-        Some(index) => index
-            .candidates(p)
-            .iter()
-            .map(|&k| &obstacles[k as usize])
-            .filter(within)
-            .collect(),
-        None => obstacles.iter().filter(within).collect(),
+    obs.position = p;
+    obs.velocity = velocities[i];
+    obs.goal = robot_goals.map_or(goal, |g| g[i]);
+    obs.neighbours.clear();
+    obs.neighbours
+        .extend(neighbours.iter().map(|&j| positions[j as usize]));
+    obs.neighbour_velocities.clear();
+    obs.neighbour_velocities
+        .extend(neighbours.iter().map(|&j| velocities[j as usize]));
+    obs.neighbour_goals.clear();
+    if let Some(g) = robot_goals {
+        obs.neighbour_goals
+            .extend(neighbours.iter().map(|&j| g[j as usize]));
+    }
+    obs.obstacles.clear();
+    obs.obstacle_shapes.clear();
+    let mut sense = |o: &Shape| {
+        if o.signed_distance(p) <= sensing_distance {
+            obs.obstacles.push(o.nearest_boundary_point(p));
+            obs.obstacle_shapes.push(o.clone());
+        }
     };
-    Observation {
-        position: p,
-        velocity: velocities[i],
-        neighbours: neighbours.iter().map(|&j| positions[j as usize]).collect(),
-        neighbour_velocities: neighbours.iter().map(|&j| velocities[j as usize]).collect(),
-        obstacles: sensed.iter().map(|o| o.nearest_boundary_point(p)).collect(),
-        obstacle_shapes: sensed.into_iter().cloned().collect(),
-        goal: robot_goals.map_or(goal, |g| g[i]),
-        neighbour_goals: robot_goals.map_or_else(Vec::new, |g| {
-            neighbours.iter().map(|&j| g[j as usize]).collect()
-        }),
+    match index {
+        Some(index) => {
+            for &k in index.candidates(p) {
+                sense(&obstacles[k as usize]);
+            }
+        }
+        None => obstacles.iter().for_each(sense),
     }
 }
 

@@ -8,6 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::controller::{Controller, Decision, Method, Observation};
+use crate::crew::Crew;
 use crate::geom::Vec2;
 use crate::metrics::{self, Metrics};
 use crate::physics::{ContactReport, Physics, QuarantineError};
@@ -95,7 +96,24 @@ pub struct Simulation {
     alongside: Option<bool>,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.
     obstacle_index: Option<sensing::ObstacleIndex>,
+    /// Forces a run to use a spinning helper thread ([`Crew`]), or not (default: see
+    /// [`HELPER_FROM`]).
+    helper: Option<bool>,
 }
+
+/// Team sizes from which a run shares its steps with a spinning helper thread ([`Crew`]):
+/// half the games each, and the physics beside the frame's measuring and showing. Up to
+/// [`HELPER_UNTIL`], and only for a run started outside rayon's pool (not one of `eval`'s
+/// parallel jobs) on a machine with two cores or more. Measured on the bench swarm (`run` of
+/// `bench --world-text N` for 300 simulated s without recording, with and without the
+/// helper, alternated, three pairs on a busy host): at 20 robots about 1,930 against
+/// 1,940-2,050 times real time (no clear gain); at 40, 980-1,020 against 1,030-1,230; at
+/// 100, 405-440 against 445-540.
+pub const HELPER_FROM: usize = 50;
+
+/// Team size from which a run uses rayon's pool instead of a [`Crew`]: there a step takes
+/// milliseconds, a hand-off's cost no longer matters, and rayon uses every core.
+pub const HELPER_UNTIL: usize = 2048;
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
 /// worth the scheduling. Measured on the bench swarm (`run` of `bench --world-text N`
@@ -166,6 +184,12 @@ fn measure(
     )
 }
 
+thread_local! {
+    /// The observation being decided on, kept per thread for the next robot's (its
+    /// allocations reused).
+    static OBSERVATION: std::cell::RefCell<Observation> = std::cell::RefCell::new(Observation::default());
+}
+
 /// What the robots' decisions at one step read: the snapshot and the run's streams.
 struct Snapshot<'a> {
     world: &'a World,
@@ -182,36 +206,47 @@ struct Snapshot<'a> {
 }
 
 impl Snapshot<'_> {
-    /// Every robot senses and decides.
-    fn decide_all(&self) -> Vec<Decision> {
+    /// Every robot senses and decides: shared with the crew's helper if there is one.
+    fn decide_all(&self, crew: Option<&mut Crew>) -> Vec<Decision> {
         let w = self.world;
         let decide = |i: usize| {
-            let mut obs = sensing::observe_among(
-                self.positions,
-                self.velocities,
-                self.neighbours.of(i),
-                &w.obstacles,
-                self.obstacle_index,
-                i,
-                self.goal,
-                w.goal.per_robot(),
-                w.game.sensing_distance,
-            );
-            if self.noise > 0.0 {
-                add_sensor_noise(
-                    &mut obs,
-                    self.noise,
-                    &mut step_rng(self.noise_seed, self.step, i),
+            OBSERVATION.with_borrow_mut(|obs| {
+                sensing::observe_into(
+                    self.positions,
+                    self.velocities,
+                    self.neighbours.of(i),
+                    &w.obstacles,
+                    self.obstacle_index,
+                    i,
+                    self.goal,
+                    w.goal.per_robot(),
+                    w.game.sensing_distance,
+                    obs,
                 );
-            }
-            self.controller
-                .decide(&obs, &mut step_rng(self.controller_seed, self.step, i))
+                if self.noise > 0.0 {
+                    add_sensor_noise(
+                        obs,
+                        self.noise,
+                        &mut step_rng(self.noise_seed, self.step, i),
+                    );
+                }
+                self.controller
+                    .decide(obs, &mut step_rng(self.controller_seed, self.step, i))
+            })
         };
         let n = self.positions.len();
         // The games of a step are independent given the snapshot: solve them in parallel on
         // large teams (each robot's draws depend only on (step, robot), so the result is the
         // same for any number of threads).
-        if n >= PARALLEL_GAMES_FROM {
+        if let Some(crew) = crew {
+            let chunk = (n / 32).clamp(4, 64);
+            let parts = crew.map_chunks(n, chunk, |r| r.map(decide).collect::<Vec<_>>());
+            let mut all = Vec::with_capacity(n);
+            for p in parts {
+                all.extend(p);
+            }
+            all
+        } else if n >= PARALLEL_GAMES_FROM {
             use rayon::prelude::*;
             (0..n).into_par_iter().map(decide).collect()
         } else {
@@ -255,6 +290,7 @@ impl Simulation {
             measured: false,
             alongside: None,
             obstacle_index: None,
+            helper: None,
         };
         if sim.world.obstacles.len() >= sensing::OBSTACLE_INDEX_FROM {
             sim.obstacle_index = Some(sensing::ObstacleIndex::new(
@@ -262,7 +298,7 @@ impl Simulation {
                 sim.world.game.sensing_distance,
             ));
         }
-        sim.index_snapshot();
+        sim.index_snapshot(None);
         sim.complete_metrics();
         sim
     }
@@ -273,6 +309,24 @@ impl Simulation {
     /// same either way (tested); only the time differs.
     pub fn set_physics_alongside(&mut self, alongside: bool) {
         self.alongside = Some(alongside);
+    }
+
+    /// Runs with a spinning helper thread (`true`: whatever the team size, if the helper
+    /// thread can be started), or never (`false`); the frames are the same either way
+    /// (tested), only the time differs.
+    pub fn set_helper(&mut self, helper: bool) {
+        self.helper = Some(helper);
+    }
+
+    /// Whether a run uses a [`Crew`] (see [`HELPER_FROM`]).
+    fn wants_helper(&self) -> bool {
+        self.helper.unwrap_or_else(|| {
+            let n = self.positions.len();
+            (HELPER_FROM..HELPER_UNTIL).contains(&n)
+                && rayon::current_thread_index().is_none()
+                && rayon::current_num_threads() >= 2
+                && std::thread::available_parallelism().is_ok_and(|c| c.get() >= 2)
+        })
     }
 
     /// The world being simulated.
@@ -301,9 +355,12 @@ impl Simulation {
 
     /// Indexes the current positions' neighbours (the sensing graph of the next games and
     /// of the connectivity metric); the frame's metrics are still to be measured.
-    fn index_snapshot(&mut self) {
-        self.neighbours =
-            sensing::Neighbours::new(&self.positions, self.world.game.sensing_distance);
+    fn index_snapshot(&mut self, crew: Option<&mut Crew>) {
+        let range = self.world.game.sensing_distance;
+        self.neighbours = match crew {
+            Some(crew) => sensing::Neighbours::new_shared(&self.positions, range, crew),
+            None => sensing::Neighbours::new(&self.positions, range),
+        };
         self.measured = false;
     }
 
@@ -394,20 +451,31 @@ impl Simulation {
         max_steps: u64,
         observers: &mut [&mut dyn Observer],
     ) -> anyhow::Result<()> {
+        if self.wants_helper()
+            && let Ok(mut crew) = Crew::new()
+        {
+            // The metrics' own parallel parts would take a third thread: one at a time.
+            self.meter.set_parallel(false);
+            let run = self.run_on(max_steps, observers, Some(&mut crew));
+            self.meter.set_parallel(true);
+            return run;
+        }
         // The whole run on one of rayon's threads: the step's parallel work (the games, the
         // physics beside the frame) is then handed between two threads that are already
         // awake, not from a thread outside the pool that must sleep and be woken each time.
-        rayon::scope(|_| self.run_in_pool(max_steps, observers))
+        rayon::scope(|_| self.run_on(max_steps, observers, None))
     }
 
-    fn run_in_pool(
+    /// The run loop, with the crew's helper if there is one (otherwise rayon's pool).
+    fn run_on(
         &mut self,
         max_steps: u64,
         observers: &mut [&mut dyn Observer],
+        mut crew: Option<&mut Crew>,
     ) -> anyhow::Result<()> {
         let large = self
             .alongside
-            .unwrap_or(self.positions.len() >= PHYSICS_ALONGSIDE_FROM);
+            .unwrap_or(crew.is_some() || self.positions.len() >= PHYSICS_ALONGSIDE_FROM);
         loop {
             // The last frame: the step limit, or the goal (not checked at the initial frame).
             let last = self.step >= max_steps
@@ -438,7 +506,7 @@ impl Simulation {
                 controller_seed: self.controller_seed,
                 goal,
             }
-            .decide_all();
+            .decide_all(crew.as_deref_mut());
             let targets: Vec<Vec2> = decisions.iter().map(|d| d.velocity).collect();
             if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
                 self.show(observers)?;
@@ -449,18 +517,18 @@ impl Simulation {
                 .into());
             }
             let contacts = if large {
-                self.show_while_stepping(&targets, observers)?
+                self.show_while_stepping(&targets, observers, crew.as_deref_mut(), decisions)?
             } else {
                 self.show(observers)?;
                 self.physics.set_targets(&targets);
+                self.decisions = decisions;
                 self.physics.step_control()?
             };
-            self.decisions = decisions;
             self.contacts = contacts;
             self.step += 1;
             self.positions = self.physics.positions();
             self.velocities = self.physics.velocities();
-            self.index_snapshot();
+            self.index_snapshot(crew.as_deref_mut());
         }
     }
 
@@ -469,23 +537,40 @@ impl Simulation {
         self.split().1.show(observers)
     }
 
-    /// [`Self::show`] while the physics steps with `targets` (`rayon::join`: on the other
+    /// [`Self::show`] while the physics steps with `targets`, then `decisions` become the
+    /// current ones (`rayon::join`: on the other
     /// thread when it is free); returns the step's contacts.
     fn show_while_stepping(
         &mut self,
         targets: &[Vec2],
         observers: &mut [&mut dyn Observer],
+        crew: Option<&mut Crew>,
+        decisions: Vec<Decision>,
     ) -> anyhow::Result<ContactReport> {
+        // The frame shows the decisions that drove it; they are freed where it is shown,
+        // beside the physics.
+        let shown_decisions = std::mem::replace(&mut self.decisions, decisions);
         let (physics, showing) = self.split();
-        // On rayon's threads (kept from step to step, and otherwise idle now), not a thread
-        // spawned per step.
-        let (shown, stepped) = rayon::join(
-            || showing.show(observers),
-            || {
-                physics.set_targets(targets);
-                physics.step_control()
-            },
-        );
+        let show = move || {
+            let mut showing: Showing<'_> = showing;
+            showing.decisions = &shown_decisions;
+            let shown = showing.show(observers);
+            drop(shown_decisions);
+            shown
+        };
+        let step = || {
+            physics.set_targets(targets);
+            physics.step_control()
+        };
+        // On the crew's helper, or on rayon's threads (kept from step to step, and otherwise
+        // idle now), not a thread spawned per step.
+        let (shown, stepped) = match crew {
+            Some(crew) => {
+                let (stepped, shown) = crew.join(step, show);
+                (shown, stepped)
+            }
+            None => rayon::join(show, step),
+        };
         shown?;
         Ok(stepped?)
     }

@@ -188,16 +188,31 @@ World(
             .unwrap()
             .install(|| run_hash(&w, method, noise))
     };
+    // Outside any pool, with the spinning helper thread forced on (the default for this
+    // team size outside a pool) and off.
+    let with_helper = |helper: bool, method: Method, noise: f64| {
+        let mut sim = gamenav::sim::Simulation::with(w.clone(), method, noise);
+        sim.set_helper(helper);
+        let mut h = FrameHash::default();
+        sim.run(w.max_steps, &mut [&mut h]).unwrap();
+        (h.h.finish(), h.frames)
+    };
     for (method, noise) in [(Method::Game, 0.1), (Method::Random, 0.0)] {
         let one = in_pool(1, method, noise);
         assert_eq!(one, in_pool(2, method, noise), "{method}");
         assert_eq!(one, in_pool(4, method, noise), "{method}");
+        assert_eq!(one, with_helper(true, method, noise), "{method}, helper");
+        assert_eq!(
+            one,
+            with_helper(false, method, noise),
+            "{method}, no helper"
+        );
         assert_eq!(one.1, 16);
     }
 }
 
 #[test]
-fn physics_alongside_the_frame_changes_no_frame() {
+fn physics_alongside_the_frame_or_a_helper_thread_changes_no_frame() {
     // 80 robots in a 10 x 8 grid with sensor noise (some touch); one world runs to its step
     // limit, the other stops at a goal it reaches.
     let world = |goal_x: f64, stop: bool, steps: u64| {
@@ -223,9 +238,10 @@ World(
     for (goal_x, stop, steps) in [(30.0, false, 40), (1.6, true, 100)] {
         let w =
             gamenav::world::parse(&world(goal_x, stop, steps), Path::new("team80.ron")).unwrap();
-        let run = |alongside: bool| {
+        let run = |alongside: bool, helper: bool| {
             let mut sim = gamenav::sim::Simulation::with(w.clone(), Method::Game, 0.1);
             sim.set_physics_alongside(alongside);
+            sim.set_helper(helper);
             let mut h = FrameHash {
                 with_metrics: true,
                 ..Default::default()
@@ -233,8 +249,16 @@ World(
             sim.run(w.max_steps, &mut [&mut h]).unwrap();
             (h.h.finish(), h.frames)
         };
-        let (before, after) = (run(false), run(true));
-        assert_eq!(before, after, "goal at {goal_x}");
+        // One thread; physics beside the frame on rayon's threads; the spinning helper
+        // thread sharing the games, with the physics after the frame or beside it.
+        let before = run(false, false);
+        for (alongside, helper) in [(true, false), (false, true), (true, true)] {
+            assert_eq!(
+                before,
+                run(alongside, helper),
+                "goal at {goal_x}, alongside {alongside}, helper {helper}"
+            );
+        }
         if stop {
             assert!(
                 before.1 < 101,
