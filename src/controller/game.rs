@@ -296,6 +296,8 @@ struct Scratch {
     constraints: Vec<Vec2>,
     /// Candidate strategies within the step disk and their costs.
     candidates: Vec<(Vec2, f64)>,
+    /// Every player's gradient and preferred strategy in a round of Algorithm 1.
+    preferred: Vec<(Vec2, Vec2)>,
 }
 
 /// One player's best response.
@@ -433,6 +435,7 @@ impl<'a> Game<'a> {
 
     /// Cohesion target z for player `a` with respect to neighbour strategy `xb`: the point
     /// at distance R from `xb` on the axis towards `p_a`.
+    #[inline(always)]
     fn cohesion_target(&self, a: usize, b: usize, xb: Vec2) -> Vec2 {
         let u = self.p[a] - xb;
         let n = u.norm();
@@ -452,6 +455,7 @@ impl<'a> Game<'a> {
     }
 
     /// Gradient of J_a at the point y, given all strategies x.
+    #[inline(always)]
     fn gradient_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> Vec2 {
         let pr = self.params;
         let mut g = (y - self.goals[a]) * (2.0 * pr.beta1);
@@ -503,6 +507,16 @@ impl<'a> Game<'a> {
     /// the candidates; the feasible one of least cost wins. For h_a > 0 the cost is
     /// h_a |x - x*|^2 + const, so this finds the exact constrained optimum.
     fn best_response(&self, a: usize, x: &[Vec2], scratch: &mut Scratch) -> Response {
+        let (grad, preferred) = self.preferred(a, x);
+        self.respond(a, x, grad, preferred, scratch)
+    }
+
+    /// Player a's cost gradient at p_a and its preferred strategy (the step of its action
+    /// rule, before any constraint), given the strategies x: the first half of
+    /// [`Game::best_response`]. Apart so that a round of Algorithm 1 can compute every
+    /// player's first (their chains of square roots and divisions overlap in the CPU).
+    #[inline(always)]
+    fn preferred(&self, a: usize, x: &[Vec2]) -> (Vec2, Vec2) {
         let pr = self.params;
         let pa = self.p[a];
         let grad = self.gradient_at(a, pa, x);
@@ -522,7 +536,22 @@ impl<'a> Game<'a> {
                 }
             }
         };
-        let preferred = pa + step;
+        (grad, pa + step)
+    }
+
+    /// The second half of [`Game::best_response`], from [`Game::preferred`]'s answer.
+    fn respond(
+        &self,
+        a: usize,
+        x: &[Vec2],
+        grad: Vec2,
+        preferred: Vec2,
+        scratch: &mut Scratch,
+    ) -> Response {
+        let pr = self.params;
+        let pa = self.p[a];
+        let h = self.curvature(a);
+        let gn = grad.norm();
         let hard = self.constraints(a, x, &mut scratch.constraints);
         let qs: &[Vec2] = &scratch.constraints;
         let tau = pr.tau;
@@ -740,8 +769,13 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
         // Every player's best response to the previous iterate, robot i's own included
         // (simultaneous, so every robot that plays the same game predicts the same
         // equilibrium), relaxed towards it by lambda.
+        scratch.preferred.clear();
+        scratch
+            .preferred
+            .extend((0..n).map(|a| game.preferred(a, &x)));
         for a in 0..n {
-            let br = game.best_response(a, &x, &mut scratch).strategy;
+            let (grad, preferred) = scratch.preferred[a];
+            let br = game.respond(a, &x, grad, preferred, &mut scratch).strategy;
             next[a] = x[a] + (br - x[a]) * lambda;
         }
         let change = x

@@ -1,0 +1,82 @@
+//! The cost of one robot's game, without physics or scheduling: `cargo bench --bench game
+//! [-- N]` takes the observations of the N-robot bench swarm (default 1,000) at step 30 and
+//! times the game controller's decision on each, 15 rounds of 10; prints the median and the
+//! fastest round, in nanoseconds per decision. Under `cargo test` (no `--bench` argument) it
+//! makes one short round, as a check that it still runs.
+
+use gamenav::controller::Observation;
+use gamenav::sim::{Frame, Observer};
+use gamenav::world::World;
+
+/// Every robot's observation at one frame.
+struct Grab {
+    at: u64,
+    observations: Vec<Observation>,
+}
+
+impl Observer for Grab {
+    fn on_frame(&mut self, w: &World, f: &Frame) -> anyhow::Result<()> {
+        if f.step == self.at {
+            for i in 0..f.positions.len() {
+                self.observations.push(gamenav::sensing::observe_among(
+                    f.positions,
+                    f.velocities,
+                    f.neighbours.of(i),
+                    &w.obstacles,
+                    None,
+                    i,
+                    f.goal,
+                    w.goal.per_robot(),
+                    w.game.sensing_distance,
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn main() {
+    let timing = std::env::args().any(|a| a == "--bench");
+    let n: usize = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(if timing { 1000 } else { 100 });
+    let (rounds, per_round) = if timing { (15, 10) } else { (1, 1) };
+    let w = gamenav::bench::swarm_world(n).expect("the bench swarm");
+    let mut grab = Grab {
+        at: 30,
+        observations: Vec::new(),
+    };
+    let mut sim = gamenav::sim::Simulation::new(w.clone());
+    sim.run(grab.at, &mut [&mut grab]).expect("the run");
+    let controller =
+        gamenav::controller::Method::Game.controller(&w.game, w.control_period, w.team.max_speed);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let mut times = Vec::new();
+    for _ in 0..rounds {
+        let start = std::time::Instant::now();
+        for _ in 0..per_round {
+            for o in &grab.observations {
+                let d = controller.decide(o, &mut rng);
+                assert!(gamenav::geom::finite(d.velocity), "non-finite velocity");
+                std::hint::black_box(d);
+            }
+        }
+        let decisions = (per_round * grab.observations.len()) as f64;
+        times.push(start.elapsed().as_secs_f64() / decisions * 1e9);
+    }
+    times.sort_by(f64::total_cmp);
+    let neighbours = grab
+        .observations
+        .iter()
+        .map(|o| o.neighbours.len())
+        .sum::<usize>() as f64
+        / grab.observations.len() as f64;
+    println!(
+        "{} games, {neighbours:.1} neighbours each on average: median {:.0} ns per decision \
+         (fastest round {:.0})",
+        grab.observations.len(),
+        times[times.len() / 2],
+        times[0]
+    );
+}
