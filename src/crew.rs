@@ -11,7 +11,9 @@
 //!
 //! [`Crew::join`] is rayon's `join` with that helper: `a` runs on the calling thread, `b` on
 //! the helper, or on the caller if the helper has not taken it by the time `a` is done. So
-//! nothing waits for a helper that is late, descheduled or parked.
+//! nothing waits for a helper that is late, descheduled or parked. [`Crew::spawn`] starts a
+//! background job on the helper and returns at once; the helper takes a join's work again
+//! when the job is done, and [`Crew::wait`] waits for it (or runs it, if not yet started).
 
 use std::cell::UnsafeCell;
 use std::panic::{self, AssertUnwindSafe};
@@ -47,27 +49,106 @@ struct Slot {
 unsafe impl Sync for Slot {}
 unsafe impl Send for Slot {}
 
+/// The helper's two mailboxes: the second half of a join, and a background job.
+struct Shared {
+    fore: Slot,
+    back: Slot,
+    /// A background job's panic, for [`Crew::wait`] to resume.
+    panic: std::sync::Mutex<Option<Box<dyn std::any::Any + Send>>>,
+}
+
 /// The calling thread and one spinning helper.
 pub struct Crew {
-    slot: Arc<Slot>,
+    shared: Arc<Shared>,
     helper: Option<std::thread::JoinHandle<()>>,
+    /// The background job started and not yet waited for (its closure, on the heap, is what
+    /// the back slot points to).
+    background: Option<Box<dyn FnMut() + Send + 'static>>,
 }
 
 impl Crew {
     /// Starts the helper thread.
     pub fn new() -> std::io::Result<Self> {
-        let slot = Arc::new(Slot {
+        let slot = || Slot {
             state: AtomicU32::new(EMPTY),
             job: UnsafeCell::new(None),
+        };
+        let shared = Arc::new(Shared {
+            fore: slot(),
+            back: slot(),
+            panic: std::sync::Mutex::new(None),
         });
-        let theirs = slot.clone();
+        let theirs = shared.clone();
         let helper = std::thread::Builder::new()
             .name("gamenav-helper".into())
             .spawn(move || help(&theirs))?;
         Ok(Self {
-            slot,
+            shared,
             helper: Some(helper),
+            background: None,
         })
+    }
+
+    /// Starts `job` on the helper, after waiting for the previous background job, and
+    /// returns at once. While it runs, joins run on the calling thread alone (`map_chunks`
+    /// shares out what is left when the helper comes free).
+    ///
+    /// # Safety
+    ///
+    /// `job` may borrow data that does not outlive the crew: the caller must call
+    /// [`Crew::wait`] before any of it is dropped, moved or used mutably elsewhere, on
+    /// every path (the crew's own drop waits too, but may come too late for that).
+    pub unsafe fn spawn<'a>(&mut self, job: impl FnOnce() + Send + 'a) {
+        self.wait();
+        let shared = self.shared.clone();
+        let mut job = Some(job);
+        let wrapper: Box<dyn FnMut() + Send + 'a> = Box::new(move || {
+            if let Some(job) = job.take()
+                && let Err(p) = panic::catch_unwind(AssertUnwindSafe(job))
+            {
+                *shared.panic.lock().unwrap_or_else(|e| e.into_inner()) = Some(p);
+            }
+        });
+        // SAFETY: only the lifetime is erased; the caller keeps the borrowed data alive
+        // until `wait`, which returns only once the job is done or run here.
+        let mut wrapper: Box<dyn FnMut() + Send + 'static> =
+            unsafe { std::mem::transmute(wrapper) };
+        let ptr: Job = &mut *wrapper;
+        // SAFETY: the back slot is EMPTY (waited above), so nobody reads its job.
+        unsafe { *self.shared.back.job.get() = Some(ptr) };
+        self.background = Some(wrapper);
+        self.shared.back.state.store(READY, Ordering::Release);
+        if let Some(h) = &self.helper {
+            h.thread().unpark();
+        }
+    }
+
+    /// Waits for the background job like [`Crew::wait`], but keeps a panic of it to
+    /// itself (for drops while unwinding; an unstarted job is then dropped unrun).
+    pub fn settle(&mut self) {
+        if self.background.is_some() {
+            drop(Finish(&self.shared.back));
+            self.background = None;
+        }
+    }
+
+    /// Waits for the background job (running it here if the helper has not started it);
+    /// resumes its panic, if it panicked.
+    pub fn wait(&mut self) {
+        if self.background.is_none() {
+            return;
+        }
+        drop(Finish(&self.shared.back));
+        self.background = None;
+        let p = self
+            .shared
+            .panic
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        if let Some(p) = p {
+            panic::resume_unwind(p);
+        }
     }
 
     /// Runs `a` here and `b` on the helper (or here, after `a`, if the helper has not
@@ -91,13 +172,14 @@ impl Crew {
         // pointer: `Finish` (also run when `a` panics) returns only once the job is done,
         // or revoked before anyone started it, and the slot is emptied then.
         let long: Job = unsafe { std::mem::transmute(short) };
+        let slot = &self.shared.fore;
         // SAFETY: the slot is EMPTY (joins do not nest: `&mut self`), so nobody reads `job`.
-        unsafe { *self.slot.job.get() = Some(long) };
-        self.slot.state.store(READY, Ordering::Release);
+        unsafe { *slot.job.get() = Some(long) };
+        slot.state.store(READY, Ordering::Release);
         if let Some(h) = &self.helper {
             h.thread().unpark();
         }
-        let finish = Finish(&self.slot);
+        let finish = Finish(slot);
         let ra = a();
         drop(finish);
         match rb {
@@ -171,7 +253,12 @@ impl Drop for Finish<'_> {
 
 impl Drop for Crew {
     fn drop(&mut self) {
-        self.slot.state.store(EXIT, Ordering::Release);
+        if self.background.is_some() {
+            drop(Finish(&self.shared.back));
+            self.background = None;
+        }
+        // EXIT goes in the back slot: the helper looks there first.
+        self.shared.back.state.store(EXIT, Ordering::Release);
         if let Some(h) = self.helper.take() {
             h.thread().unpark();
             let _ = h.join();
@@ -179,17 +266,21 @@ impl Drop for Crew {
     }
 }
 
-/// The helper's loop: wait for a job (spinning, then parked), run it, say so.
-fn help(slot: &Slot) {
+/// The helper's loop: wait for a job (spinning, then parked), run it, say so. A background
+/// job goes before a join's half.
+fn help(shared: &Shared) {
     loop {
         let mut idle = Instant::now();
         let mut since_yield = idle;
         let mut spins = 0u32;
-        loop {
-            match slot.state.load(Ordering::Acquire) {
-                READY => break,
+        let slot = loop {
+            match shared.back.state.load(Ordering::Acquire) {
+                READY => break &shared.back,
                 EXIT => return,
                 _ => {}
+            }
+            if shared.fore.state.load(Ordering::Acquire) == READY {
+                break &shared.fore;
             }
             std::hint::spin_loop();
             spins = spins.wrapping_add(1);
@@ -204,16 +295,16 @@ fn help(slot: &Slot) {
                     since_yield = Instant::now();
                 }
             }
-        }
+        };
         if slot
             .state
             .compare_exchange(READY, RUNNING, Ordering::Acquire, Ordering::Relaxed)
             .is_err()
         {
-            // The joining thread took it back.
+            // The thread that posted it took it back.
             continue;
         }
-        // SAFETY: we moved READY -> RUNNING: the joining thread waits for DONE and keeps
+        // SAFETY: we moved READY -> RUNNING: the posting thread waits for DONE and keeps
         // the closure alive until then. The closure catches its own panics.
         if let Some(job) = unsafe { *slot.job.get() } {
             unsafe { (*job)() };
@@ -267,6 +358,36 @@ mod tests {
         }));
         assert!(r.is_err());
         assert_eq!(crew.join(|| 3, || 4), (3, 4));
+    }
+
+    #[test]
+    fn background_jobs_run_in_order_beside_joins() {
+        let mut crew = Crew::new().unwrap();
+        let log = std::sync::Mutex::new(Vec::new());
+        let log = &log;
+        let mut total = 0;
+        for k in 0..500u64 {
+            // SAFETY: `log` outlives the crew's last wait below.
+            unsafe { crew.spawn(move || log.lock().unwrap().push(k)) };
+            // Shared work while the background job may still run.
+            total += crew
+                .map_chunks(100, 7, |r| r.len())
+                .into_iter()
+                .sum::<usize>();
+        }
+        crew.wait();
+        assert_eq!(total, 500 * 100);
+        assert_eq!(*log.lock().unwrap(), (0..500).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_background_panic_reaches_wait() {
+        let mut crew = Crew::new().unwrap();
+        // SAFETY: the job borrows nothing.
+        unsafe { crew.spawn(|| panic!("in the background")) };
+        let r = panic::catch_unwind(AssertUnwindSafe(|| crew.wait()));
+        assert!(r.is_err());
+        assert_eq!(crew.join(|| 5, || 6), (5, 6));
     }
 
     #[test]

@@ -73,7 +73,8 @@ pub enum SimError {
 
 /// A run in progress.
 pub struct Simulation {
-    world: World,
+    /// The world (shared with the frame being shown behind the loop).
+    world: std::sync::Arc<World>,
     physics: Physics,
     controller: Box<dyn Controller>,
     method: Method,
@@ -87,8 +88,9 @@ pub struct Simulation {
     contacts: ContactReport,
     metrics: Metrics,
     meter: metrics::Meter,
-    /// Every robot's neighbours within sensing distance at the current positions.
-    neighbours: sensing::Neighbours,
+    /// Every robot's neighbours within sensing distance at the current positions (shared
+    /// with the frame being shown behind the loop).
+    neighbours: std::sync::Arc<sensing::Neighbours>,
     /// Whether `metrics` are those of the current snapshot.
     measured: bool,
     /// Forces the physics to run alongside the frame's measuring and showing, or not
@@ -102,17 +104,21 @@ pub struct Simulation {
 }
 
 /// Team sizes from which a run shares its steps with a spinning helper thread ([`Crew`]):
-/// half the games each, and the physics beside the frame's measuring and showing. Up to
-/// [`HELPER_UNTIL`], and only for a run started outside rayon's pool (not one of `eval`'s
-/// parallel jobs) on a machine with two cores or more. Measured on the bench swarm (`run` of
+/// the games and the neighbour index are shared chunk by chunk, and each frame is measured
+/// and shown on the helper behind the loop (see [`Simulation::run`]). Only for a run
+/// started outside rayon's pool (not one of `eval`'s parallel jobs), with rayon allowed two
+/// threads or more (`RAYON_NUM_THREADS=1` turns the helper off) on a machine with two cores
+/// or more; with more than two threads, only up to [`HELPER_UNTIL`]. Measured on the bench swarm (`run` of
 /// `bench --world-text N` for 300 simulated s without recording, with and without the
 /// helper, alternated, three pairs on a busy host): at 20 robots about 1,930 against
 /// 1,940-2,050 times real time (no clear gain); at 40, 980-1,020 against 1,030-1,230; at
 /// 100, 405-440 against 445-540.
 pub const HELPER_FROM: usize = 50;
 
-/// Team size from which a run uses rayon's pool instead of a [`Crew`]: there a step takes
-/// milliseconds, a hand-off's cost no longer matters, and rayon uses every core.
+/// Team size from which a run uses rayon's pool instead of a [`Crew`] when rayon has more
+/// than two threads: there a step takes milliseconds, a hand-off's cost no longer matters,
+/// and rayon solves the games on every core. With two threads the crew is the faster at
+/// every size (10,000 robots, 100 steps: 4.1 against 3.8 times real time, two pairs).
 pub const HELPER_UNTIL: usize = 2048;
 
 /// Team size from which a step's games are solved in parallel (rayon); smaller teams are not
@@ -272,7 +278,7 @@ impl Simulation {
         let positions = physics.positions();
         let velocities = physics.velocities();
         let mut sim = Self {
-            world,
+            world: std::sync::Arc::new(world),
             physics,
             controller,
             method,
@@ -286,7 +292,7 @@ impl Simulation {
             contacts: ContactReport::default(),
             metrics: Metrics::default(),
             meter: metrics::Meter::new(),
-            neighbours: sensing::Neighbours::default(),
+            neighbours: Default::default(),
             measured: false,
             alongside: None,
             obstacle_index: None,
@@ -322,9 +328,11 @@ impl Simulation {
     fn wants_helper(&self) -> bool {
         self.helper.unwrap_or_else(|| {
             let n = self.positions.len();
-            (HELPER_FROM..HELPER_UNTIL).contains(&n)
+            let threads = rayon::current_num_threads();
+            n >= HELPER_FROM
+                && (n < HELPER_UNTIL || threads <= 2)
                 && rayon::current_thread_index().is_none()
-                && rayon::current_num_threads() >= 2
+                && threads >= 2
                 && std::thread::available_parallelism().is_ok_and(|c| c.get() >= 2)
         })
     }
@@ -357,10 +365,10 @@ impl Simulation {
     /// of the connectivity metric); the frame's metrics are still to be measured.
     fn index_snapshot(&mut self, crew: Option<&mut Crew>) {
         let range = self.world.game.sensing_distance;
-        self.neighbours = match crew {
+        self.neighbours = std::sync::Arc::new(match crew {
             Some(crew) => sensing::Neighbours::new_shared(&self.positions, range, crew),
             None => sensing::Neighbours::new(&self.positions, range),
-        };
+        });
         self.measured = false;
     }
 
@@ -443,9 +451,16 @@ impl Simulation {
     ///
     /// A control step: every robot senses and decides on the current snapshot (frame t),
     /// then every robot moves. Frame t is measured and shown to the observers while the
-    /// physics of step t runs: on large teams on the other of rayon's threads (the physics
-    /// is sequential, and the connectivity solver mostly so), which changes nothing but the
-    /// time it takes. Observers are called on whichever thread runs the loop.
+    /// physics of step t runs, which changes nothing but the time it takes:
+    /// - with a spinning helper thread ([`HELPER_FROM`]), on the helper, which may go on
+    ///   into step t + 1's games (the loop waits for frame t only before frame t + 1 is
+    ///   shown; an observer's error stops the run one step later, past the last frame
+    ///   shown);
+    /// - on large teams otherwise, on the other of rayon's threads (the physics is
+    ///   sequential, and the connectivity solver mostly so).
+    ///
+    /// Observers are called on whichever thread shows the frame, one frame at a time, in
+    /// order.
     pub fn run(
         &mut self,
         max_steps: u64,
@@ -456,7 +471,11 @@ impl Simulation {
         {
             // The metrics' own parallel parts would take a third thread: one at a time.
             self.meter.set_parallel(false);
-            let run = self.run_on(max_steps, observers, Some(&mut crew));
+            let run = if self.alongside == Some(false) {
+                self.run_on(max_steps, observers, Some(&mut crew))
+            } else {
+                self.run_behind(max_steps, observers, &mut crew)
+            };
             self.meter.set_parallel(true);
             return run;
         }
@@ -529,6 +548,138 @@ impl Simulation {
             self.positions = self.physics.positions();
             self.velocities = self.physics.velocities();
             self.index_snapshot(crew.as_deref_mut());
+        }
+    }
+
+    /// The run loop with the crew's helper showing each frame behind the loop: frame t is
+    /// measured and shown on the helper while step t's physics runs and step t + 1's
+    /// sensing and games begin (the helper joins the games when it is done), and the loop
+    /// waits for it only when frame t + 1 is to be shown. The observers see the same frames
+    /// in the same order; a frame whose show takes longer than the physics (a connectivity
+    /// solve) no longer holds up the step. An observer's error stops the loop at the next
+    /// step (the simulation is then one step past the last frame shown).
+    fn run_behind(
+        &mut self,
+        max_steps: u64,
+        observers: &mut [&mut dyn Observer],
+        crew: &mut Crew,
+    ) -> anyhow::Result<()> {
+        let behind = BehindShared {
+            state: std::sync::Mutex::new(Behind {
+                meter: std::mem::take(&mut self.meter),
+                metrics: self.metrics,
+                observers,
+                failed: None,
+            }),
+            failed: std::sync::atomic::AtomicBool::new(false),
+        };
+        let end = {
+            // Declared after `behind`, so dropped (waiting for the frame being shown) before
+            // it, also when unwinding.
+            let crew = Settle(crew);
+            let end = self.loop_behind(max_steps, &behind, crew.0);
+            crew.0.wait();
+            end
+        };
+        let Behind {
+            meter,
+            metrics,
+            observers,
+            failed,
+        } = behind.state.into_inner().unwrap_or_else(|e| e.into_inner());
+        self.meter = meter;
+        // The last frame shown's metrics (the current frame's are measured when shown).
+        self.metrics = metrics;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        match end? {
+            End::Last => self.show(observers),
+            End::Interrupted => {
+                self.show(observers)?;
+                Err(StopRun {
+                    reason: format!("interrupted by a signal after step {}", self.step),
+                    exit_code: 130,
+                }
+                .into())
+            }
+            End::NonFinite(robot) => {
+                self.show(observers)?;
+                Err(SimError::NonFiniteTarget {
+                    step: self.step,
+                    robot,
+                }
+                .into())
+            }
+            End::Failed => Ok(()),
+        }
+    }
+
+    /// [`Self::run_behind`]'s loop, up to its last frame (which the caller shows once the
+    /// frames behind are done).
+    fn loop_behind(
+        &mut self,
+        max_steps: u64,
+        behind: &BehindShared<'_, '_>,
+        crew: &mut Crew,
+    ) -> anyhow::Result<End> {
+        loop {
+            let last = self.step >= max_steps
+                || (self.step > 0 && self.world.stop_at_goal && self.reached_now());
+            if last {
+                return Ok(End::Last);
+            }
+            if INTERRUPT.load(std::sync::atomic::Ordering::Relaxed) {
+                return Ok(End::Interrupted);
+            }
+            let (goal, goal_final) = self.goal_now();
+            let decisions = Snapshot {
+                world: &self.world,
+                controller: &*self.controller,
+                positions: &self.positions,
+                velocities: &self.velocities,
+                neighbours: &self.neighbours,
+                obstacle_index: self.obstacle_index.as_ref(),
+                step: self.step,
+                noise: self.noise,
+                noise_seed: self.noise_seed,
+                controller_seed: self.controller_seed,
+                goal,
+            }
+            .decide_all(Some(crew));
+            let targets: Vec<Vec2> = decisions.iter().map(|d| d.velocity).collect();
+            if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
+                return Ok(End::NonFinite(robot));
+            }
+            // Frame t, with the decisions and contacts that led to it, goes to the helper.
+            let frame = Packet {
+                step: self.step,
+                time: self.time(),
+                goal,
+                goal_final,
+                positions: self.positions.clone(),
+                velocities: self.velocities.clone(),
+                neighbours: self.neighbours.clone(),
+                decisions: std::mem::replace(&mut self.decisions, decisions),
+                contacts: std::mem::take(&mut self.contacts),
+                metrics: self.measured.then_some(self.metrics),
+            };
+            self.measured = false;
+            let world = self.world.clone();
+            // SAFETY: the job owns its frame and world; `behind` outlives the crew's wait in
+            // `run_behind`, which comes before it is dropped, on every path.
+            unsafe { crew.spawn(move || frame.show(&world, behind)) };
+            // Frame t - 1 has been shown (spawn waits for it): stop if that failed. (Not
+            // through the lock, which frame t's show holds.)
+            if behind.failed.load(std::sync::atomic::Ordering::Acquire) {
+                return Ok(End::Failed);
+            }
+            self.physics.set_targets(&targets);
+            self.contacts = self.physics.step_control()?;
+            self.step += 1;
+            self.positions = self.physics.positions();
+            self.velocities = self.physics.velocities();
+            self.index_snapshot(Some(crew));
         }
     }
 
@@ -630,5 +781,102 @@ impl Showing<'_> {
             o.on_frame(self.world, &frame)?;
         }
         Ok(())
+    }
+}
+
+/// How [`Simulation::loop_behind`] ended.
+enum End {
+    /// At the last frame, still to be shown.
+    Last,
+    /// By a signal, at a frame still to be shown.
+    Interrupted,
+    /// A non-finite velocity target for this robot, at a frame still to be shown.
+    NonFinite(usize),
+    /// An observer failed on a frame shown behind the loop.
+    Failed,
+}
+
+/// What the frames shown behind the loop need from the run: the meter, the last frame's
+/// metrics, the observers, and the first observer error.
+struct Behind<'o, 'p> {
+    meter: metrics::Meter,
+    metrics: Metrics,
+    observers: &'o mut [&'p mut dyn Observer],
+    failed: Option<anyhow::Error>,
+}
+
+/// [`Behind`] behind its lock, and whether an observer failed (readable without the lock).
+struct BehindShared<'o, 'p> {
+    state: std::sync::Mutex<Behind<'o, 'p>>,
+    failed: std::sync::atomic::AtomicBool,
+}
+
+/// A frame to be shown behind the loop, with what it is shown from.
+struct Packet {
+    step: u64,
+    time: f64,
+    goal: Vec2,
+    goal_final: bool,
+    positions: Vec<Vec2>,
+    velocities: Vec<Vec2>,
+    neighbours: std::sync::Arc<sensing::Neighbours>,
+    decisions: Vec<Decision>,
+    contacts: ContactReport,
+    /// The frame's metrics, when already measured (the initial frame's).
+    metrics: Option<Metrics>,
+}
+
+impl Packet {
+    /// Measures the frame and shows it to the observers, unless an earlier frame failed.
+    fn show(self, world: &World, behind: &BehindShared<'_, '_>) {
+        let mut b = behind.state.lock().unwrap_or_else(|e| e.into_inner());
+        let b = &mut *b;
+        if b.failed.is_some() {
+            return;
+        }
+        let metrics = self.metrics.unwrap_or_else(|| {
+            let (goal, goal_final) = (self.goal, self.goal_final);
+            measure(
+                &mut b.meter,
+                world,
+                &self.positions,
+                &self.velocities,
+                &self.neighbours,
+                goal,
+                goal_final,
+            )
+        });
+        b.metrics = metrics;
+        let frame = Frame {
+            step: self.step,
+            time: self.time,
+            positions: &self.positions,
+            velocities: &self.velocities,
+            decisions: &self.decisions,
+            goal: self.goal,
+            metrics,
+            contacts: &self.contacts,
+            eigensolver_iterations: b.meter.last_eigensolver_iterations(),
+            neighbours: &self.neighbours,
+        };
+        for o in b.observers.iter_mut() {
+            if let Err(e) = o.on_frame(world, &frame) {
+                b.failed = Some(e);
+                behind
+                    .failed
+                    .store(true, std::sync::atomic::Ordering::Release);
+                return;
+            }
+        }
+    }
+}
+
+/// Waits for the crew's background job when dropped (when unwinding, without resuming
+/// its panic).
+struct Settle<'a>(&'a mut Crew);
+
+impl Drop for Settle<'_> {
+    fn drop(&mut self) {
+        self.0.settle();
     }
 }

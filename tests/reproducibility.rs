@@ -270,3 +270,71 @@ World(
         }
     }
 }
+
+/// Fails at one frame; counts the frames it was shown.
+struct FailAt {
+    at: u64,
+    seen: Vec<u64>,
+}
+
+impl Observer for FailAt {
+    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+        self.seen.push(f.step);
+        if f.step == self.at {
+            anyhow::bail!("observer gives up at step {}", f.step);
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn an_observer_error_ends_the_run_at_that_frame_with_or_without_the_helper() {
+    let text = r#"
+World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 30),
+    team: (
+        start: Grid(count: 80, columns: 10, spacing: 1.5, center: (0.0, 0.0)),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed((30.0, 0.0)),
+    reach_threshold: 1.0,
+    obstacles: [],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 3.5,
+    ),
+)
+"#;
+    let w = gamenav::world::parse(text, Path::new("team80.ron")).unwrap();
+    for helper in [false, true] {
+        for at in [0, 7, 30] {
+            let mut sim = gamenav::sim::Simulation::with(w.clone(), Method::Game, 0.0);
+            sim.set_helper(helper);
+            let mut fail = FailAt {
+                at,
+                seen: Vec::new(),
+            };
+            // A second observer after the failing one sees no frame the first failed on.
+            let mut h = FrameHash::default();
+            let err = sim
+                .run(w.max_steps, &mut [&mut fail, &mut h])
+                .expect_err("the observer's error ends the run");
+            assert!(
+                err.to_string().contains(&format!("gives up at step {at}")),
+                "helper {helper}: {err}"
+            );
+            assert_eq!(
+                fail.seen,
+                (0..=at).collect::<Vec<_>>(),
+                "helper {helper}: frames shown"
+            );
+            assert_eq!(h.frames, at, "helper {helper}");
+            // The simulation stopped at most one step past the frame that failed.
+            assert!(
+                (at..=at + 1).contains(&sim.frame().step),
+                "helper {helper}: at step {}",
+                sim.frame().step
+            );
+        }
+    }
+}
