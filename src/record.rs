@@ -459,7 +459,13 @@ impl Recorder {
             constants: (world.game.ideal_distance, world.reach_threshold),
             pending: Pending::default(),
         };
-        if let Err(e) = r.log_static(world, options.spec.as_ref()) {
+        // The static parts are written before the run starts (also a first check that the
+        // file can be written), not encoded by Rerun's threads while the run's own threads
+        // are busy.
+        if let Err(e) = r
+            .log_static(world, options.spec.as_ref())
+            .and_then(|()| r.flush())
+        {
             r.abandon();
             return Err(e);
         }

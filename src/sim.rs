@@ -141,6 +141,41 @@ fn step_rng(seed: u64, step: u64, robot: usize) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(stream_seed(seed, Some(step), robot as u64))
 }
 
+/// A robot's [`step_rng`], seeded only if the controller draws from it (the game does not):
+/// the same draws, without seeding a generator per robot and step for nothing.
+struct LazyRng {
+    seed: (u64, u64, usize),
+    rng: Option<ChaCha8Rng>,
+}
+
+impl LazyRng {
+    fn new(seed: u64, step: u64, robot: usize) -> Self {
+        Self {
+            seed: (seed, step, robot),
+            rng: None,
+        }
+    }
+
+    fn get(&mut self) -> &mut ChaCha8Rng {
+        let (seed, step, robot) = self.seed;
+        self.rng.get_or_insert_with(|| step_rng(seed, step, robot))
+    }
+}
+
+impl rand::RngCore for LazyRng {
+    fn next_u32(&mut self) -> u32 {
+        self.get().next_u32()
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.get().next_u64()
+    }
+
+    fn fill_bytes(&mut self, dst: &mut [u8]) {
+        self.get().fill_bytes(dst)
+    }
+}
+
 /// Perturbs every sensed position of `obs` by Gaussian noise whose standard deviation, per
 /// axis, is `noise` times the sensed distance; each sensed obstacle's shape moves with its
 /// point; each sensed neighbour velocity gets Gaussian noise of `noise` times its speed per
@@ -237,7 +272,7 @@ impl Snapshot<'_> {
                     );
                 }
                 self.controller
-                    .decide(obs, &mut step_rng(self.controller_seed, self.step, i))
+                    .decide(obs, &mut LazyRng::new(self.controller_seed, self.step, i))
             })
         };
         let n = self.positions.len();
