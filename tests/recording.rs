@@ -28,9 +28,19 @@ print(json.dumps(found[0]))
 #[test]
 fn recording_is_valid_and_holds_the_simulated_positions() {
     let Some(tools) = rerun_tools() else { return };
+    // 12 robots on one thread; 64 with the spinning helper thread showing the frames (and
+    // so calling the recorder) behind the loop.
+    let field = gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap();
+    let swarm = gamenav::bench::swarm_world(64).unwrap();
+    assert!(swarm.robot_count() >= gamenav::sim::HELPER_FROM);
+    for world in [field, swarm] {
+        check_recording(&tools, world);
+    }
+}
+
+fn check_recording(tools: &common::RerunTools, world: gamenav::world::World) {
     let dir = tempfile::tempdir().unwrap();
-    let rrd = dir.path().join("obstacle_field.rrd");
-    let world = gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap();
+    let rrd = dir.path().join("run.rrd");
     let step = 37;
     let mut cap = Capture::at(step);
     let s = gamenav::run_world(world, Some(80), Some(&rrd), &mut [&mut cap]).unwrap();
