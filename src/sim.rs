@@ -108,11 +108,11 @@ pub struct Simulation {
 /// and shown on the helper behind the loop (see [`Simulation::run`]). Only for a run
 /// started outside rayon's pool (not one of `eval`'s parallel jobs), with rayon allowed two
 /// threads or more (`RAYON_NUM_THREADS=1` turns the helper off) on a machine with two cores
-/// or more; with more than two threads, only up to [`HELPER_UNTIL`]. Measured on the bench swarm (`run` of
-/// `bench --world-text N` for 300 simulated s without recording, with and without the
-/// helper, alternated, three pairs on a busy host): at 20 robots about 1,930 against
-/// 1,940-2,050 times real time (no clear gain); at 40, 980-1,020 against 1,030-1,230; at
-/// 100, 405-440 against 445-540.
+/// or more; with more than two threads, only up to [`HELPER_UNTIL`]. Measured on the bench
+/// swarm (`run` of `bench --world-text N` for 300 simulated s without recording, with and
+/// without the helper, alternated, three pairs on a busy host): at 20 robots about 1,930
+/// against 1,940-2,050 times real time (no clear gain); at 40, 980-1,020 against
+/// 1,030-1,230; at 100, 405-440 against 445-540.
 pub const HELPER_FROM: usize = 50;
 
 /// Team size from which a run uses rayon's pool instead of a [`Crew`] when rayon has more
