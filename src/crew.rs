@@ -138,8 +138,7 @@ impl Crew {
         if self.background.is_none() {
             return;
         }
-        drop(Finish(&self.shared.back));
-        self.background = None;
+        self.settle();
         let p = self
             .shared
             .panic
@@ -253,10 +252,7 @@ impl Drop for Finish<'_> {
 
 impl Drop for Crew {
     fn drop(&mut self) {
-        if self.background.is_some() {
-            drop(Finish(&self.shared.back));
-            self.background = None;
-        }
+        self.settle();
         // EXIT goes in the back slot: the helper looks there first.
         self.shared.back.state.store(EXIT, Ordering::Release);
         if let Some(h) = self.helper.take() {

@@ -74,15 +74,15 @@ impl Meter {
                 connectivity,
                 serial,
             } = self;
-            cohesion.serial = *serial;
-            if positions.len() >= PARALLEL_METRICS_FROM && !*serial {
+            let parallel = !*serial;
+            if positions.len() >= PARALLEL_METRICS_FROM && parallel {
                 rayon::join(
-                    || cohesion.mean_pairwise_distance(positions),
+                    || cohesion.mean_pairwise_distance(positions, parallel),
                     || connectivity.percentage(positions, neighbours),
                 )
             } else {
                 (
-                    cohesion.mean_pairwise_distance(positions),
+                    cohesion.mean_pairwise_distance(positions, parallel),
                     connectivity.percentage(positions, neighbours),
                 )
             }
@@ -196,12 +196,11 @@ struct Cohesion {
     /// Per direction, the robots in the previous frame's order of their projections, each
     /// with its projection (the sort moves the pairs, with no lookups through the index).
     orders: Vec<Vec<(f64, u32)>>,
-    /// On one thread only.
-    serial: bool,
 }
 
 impl Cohesion {
-    fn mean_pairwise_distance(&mut self, positions: &[Vec2]) -> f64 {
+    /// The mean pairwise distance; with `parallel`, the directions on rayon's threads.
+    fn mean_pairwise_distance(&mut self, positions: &[Vec2], parallel: bool) -> f64 {
         let n = positions.len();
         if n <= EXACT_COHESION_MAX {
             return cohesion(positions);
@@ -222,7 +221,7 @@ impl Cohesion {
                 .map(|(m, &(a, _))| a * (2.0 * m as f64 - n as f64 + 1.0))
                 .sum::<f64>()
         };
-        let sums: Vec<f64> = if self.serial {
+        let sums: Vec<f64> = if !parallel {
             self.orders.iter_mut().enumerate().map(direction).collect()
         } else {
             use rayon::prelude::*;
@@ -803,7 +802,7 @@ mod tests {
             let mut team = random_team(&mut rng, n, 1.5);
             for frame in 0..3 {
                 let exact = cohesion(&team);
-                let fast = c.mean_pairwise_distance(&team);
+                let fast = c.mean_pairwise_distance(&team, true);
                 let rel = (fast - exact).abs() / exact;
                 assert!(
                     rel < COHESION_MAX_RELATIVE_ERROR,
@@ -818,7 +817,7 @@ mod tests {
         let line: Vec<Vec2> = (0..EXACT_COHESION_MAX + 10)
             .map(|i| v2(i as f64, 0.0))
             .collect();
-        let rel = (Cohesion::default().mean_pairwise_distance(&line) - cohesion(&line)).abs()
+        let rel = (Cohesion::default().mean_pairwise_distance(&line, true) - cohesion(&line)).abs()
             / cohesion(&line);
         assert!(rel < COHESION_MAX_RELATIVE_ERROR, "line: {rel:e}");
     }

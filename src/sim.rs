@@ -281,12 +281,10 @@ impl Snapshot<'_> {
         // same for any number of threads).
         if let Some(crew) = crew {
             let chunk = (n / 32).clamp(4, 64);
-            let parts = crew.map_chunks(n, chunk, |r| r.map(decide).collect::<Vec<_>>());
-            let mut all = Vec::with_capacity(n);
-            for p in parts {
-                all.extend(p);
-            }
-            all
+            crew.map_chunks(n, chunk, |r| r.map(decide).collect::<Vec<_>>())
+                .into_iter()
+                .flatten()
+                .collect()
         } else if n >= PARALLEL_GAMES_FROM {
             use rayon::prelude::*;
             (0..n).into_par_iter().map(decide).collect()
@@ -520,7 +518,8 @@ impl Simulation {
         rayon::scope(|_| self.run_on(max_steps, observers, None))
     }
 
-    /// The run loop, with the crew's helper if there is one (otherwise rayon's pool).
+    /// The run loop, with the crew's helper sharing the games and neighbour lists if there
+    /// is one (the frame then shown before the physics), otherwise with rayon's pool.
     fn run_on(
         &mut self,
         max_steps: u64,
@@ -529,7 +528,7 @@ impl Simulation {
     ) -> anyhow::Result<()> {
         let large = self
             .alongside
-            .unwrap_or(crew.is_some() || self.positions.len() >= PHYSICS_ALONGSIDE_FROM);
+            .unwrap_or(self.positions.len() >= PHYSICS_ALONGSIDE_FROM);
         loop {
             // The last frame: the step limit, or the goal (not checked at the initial frame).
             let last = self.step >= max_steps
@@ -547,20 +546,7 @@ impl Simulation {
                 return Ok(());
             }
             let (goal, _) = self.goal_now();
-            let decisions = Snapshot {
-                world: &self.world,
-                controller: &*self.controller,
-                positions: &self.positions,
-                velocities: &self.velocities,
-                neighbours: &self.neighbours,
-                obstacle_index: self.obstacle_index.as_ref(),
-                step: self.step,
-                noise: self.noise,
-                noise_seed: self.noise_seed,
-                controller_seed: self.controller_seed,
-                goal,
-            }
-            .decide_all(crew.as_deref_mut());
+            let decisions = self.decide(goal, crew.as_deref_mut());
             let targets: Vec<Vec2> = decisions.iter().map(|d| d.velocity).collect();
             if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
                 self.show(observers)?;
@@ -571,7 +557,7 @@ impl Simulation {
                 .into());
             }
             let contacts = if large {
-                self.show_while_stepping(&targets, observers, crew.as_deref_mut(), decisions)?
+                self.show_while_stepping(&targets, observers, decisions)?
             } else {
                 self.show(observers)?;
                 self.physics.set_targets(&targets);
@@ -668,20 +654,7 @@ impl Simulation {
                 return Ok(End::Interrupted);
             }
             let (goal, goal_final) = self.goal_now();
-            let decisions = Snapshot {
-                world: &self.world,
-                controller: &*self.controller,
-                positions: &self.positions,
-                velocities: &self.velocities,
-                neighbours: &self.neighbours,
-                obstacle_index: self.obstacle_index.as_ref(),
-                step: self.step,
-                noise: self.noise,
-                noise_seed: self.noise_seed,
-                controller_seed: self.controller_seed,
-                goal,
-            }
-            .decide_all(Some(crew));
+            let decisions = self.decide(goal, Some(crew));
             let targets: Vec<Vec2> = decisions.iter().map(|d| d.velocity).collect();
             if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
                 return Ok(End::NonFinite(robot));
@@ -718,6 +691,25 @@ impl Simulation {
         }
     }
 
+    /// Every robot senses and decides on the current snapshot, with `goal` the goal now
+    /// (the work shared with the crew's helper, if there is one).
+    fn decide(&self, goal: Vec2, crew: Option<&mut Crew>) -> Vec<Decision> {
+        Snapshot {
+            world: &self.world,
+            controller: &*self.controller,
+            positions: &self.positions,
+            velocities: &self.velocities,
+            neighbours: &self.neighbours,
+            obstacle_index: self.obstacle_index.as_ref(),
+            step: self.step,
+            noise: self.noise,
+            noise_seed: self.noise_seed,
+            controller_seed: self.controller_seed,
+            goal,
+        }
+        .decide_all(crew)
+    }
+
     /// Measures the current frame and shows it to the observers.
     fn show(&mut self, observers: &mut [&mut dyn Observer]) -> anyhow::Result<()> {
         self.split().1.show(observers)
@@ -730,7 +722,6 @@ impl Simulation {
         &mut self,
         targets: &[Vec2],
         observers: &mut [&mut dyn Observer],
-        crew: Option<&mut Crew>,
         decisions: Vec<Decision>,
     ) -> anyhow::Result<ContactReport> {
         // The frame shows the decisions that drove it; they are freed where it is shown,
@@ -748,15 +739,9 @@ impl Simulation {
             physics.set_targets(targets);
             physics.step_control()
         };
-        // On the crew's helper, or on rayon's threads (kept from step to step, and otherwise
-        // idle now), not a thread spawned per step.
-        let (shown, stepped) = match crew {
-            Some(crew) => {
-                let (stepped, shown) = crew.join(step, show);
-                (shown, stepped)
-            }
-            None => rayon::join(show, step),
-        };
+        // On rayon's threads (kept from step to step, and otherwise idle now), not a thread
+        // spawned per step.
+        let (shown, stepped) = rayon::join(show, step);
         shown?;
         Ok(stepped?)
     }
@@ -869,39 +854,31 @@ impl Packet {
         if b.failed.is_some() {
             return;
         }
-        let metrics = self.metrics.unwrap_or_else(|| {
-            let (goal, goal_final) = (self.goal, self.goal_final);
-            measure(
-                &mut b.meter,
-                world,
-                &self.positions,
-                &self.velocities,
-                &self.neighbours,
-                goal,
-                goal_final,
-            )
-        });
-        b.metrics = metrics;
-        let frame = Frame {
-            step: self.step,
-            time: self.time,
+        let mut measured = self.metrics.is_some();
+        if let Some(m) = self.metrics {
+            b.metrics = m;
+        }
+        let shown = Showing {
+            world,
+            meter: &mut b.meter,
+            metrics: &mut b.metrics,
+            measured: &mut measured,
             positions: &self.positions,
             velocities: &self.velocities,
             decisions: &self.decisions,
-            goal: self.goal,
-            metrics,
             contacts: &self.contacts,
-            eigensolver_iterations: b.meter.last_eigensolver_iterations(),
             neighbours: &self.neighbours,
-        };
-        for o in b.observers.iter_mut() {
-            if let Err(e) = o.on_frame(world, &frame) {
-                b.failed = Some(e);
-                behind
-                    .failed
-                    .store(true, std::sync::atomic::Ordering::Release);
-                return;
-            }
+            step: self.step,
+            time: self.time,
+            goal: self.goal,
+            goal_final: self.goal_final,
+        }
+        .show(b.observers);
+        if let Err(e) = shown {
+            b.failed = Some(e);
+            behind
+                .failed
+                .store(true, std::sync::atomic::Ordering::Release);
         }
     }
 }
