@@ -18,6 +18,8 @@ pub struct Grid {
     cell: f64,
     /// Robot indices sorted by cell (then index).
     order: Vec<u32>,
+    /// Their positions, in the same order (a query scans them without jumping around).
+    points: Vec<Vec2>,
     cells: Cells,
 }
 
@@ -105,6 +107,7 @@ impl Grid {
             }
             return Self {
                 cell,
+                points: order.iter().map(|&i| positions[i as usize]).collect(),
                 order,
                 cells: Cells::Dense {
                     x0,
@@ -130,33 +133,20 @@ impl Grid {
         }
         Self {
             cell,
+            points: order.iter().map(|&i| positions[i as usize]).collect(),
             order,
             cells: Cells::Hashed(cells),
         }
     }
 
-    fn cell_range(&self, k: (i64, i64)) -> &[u32] {
-        let (a, b) = match &self.cells {
-            Cells::Dense {
-                x0,
-                y0,
-                w,
-                h,
-                start,
-            } => {
-                let (x, y) = (k.0 - x0, k.1 - y0);
-                if x < 0 || y < 0 || x >= *w || y >= *h {
-                    return &[];
-                }
-                let c = (x + y * w) as usize;
-                (start[c], start[c + 1])
+    /// Adds to `out` the robots other than `i` in `order[a..b]` within `r2` (squared) of
+    /// `p`.
+    fn scan(&self, a: usize, b: usize, i: usize, p: Vec2, r2: f64, out: &mut Vec<u32>) {
+        for (&j, q) in self.order[a..b].iter().zip(&self.points[a..b]) {
+            if (q - p).norm_squared() <= r2 && j as usize != i {
+                out.push(j);
             }
-            Cells::Hashed(map) => match map.get(&k) {
-                Some(&r) => r,
-                None => return &[],
-            },
-        };
-        &self.order[a as usize..b as usize]
+        }
     }
 
     /// Indices of the robots other than `i` within `range` of robot `i`, ascending: the
@@ -169,12 +159,37 @@ impl Grid {
             (p.x / self.cell).floor() as i64,
             (p.y / self.cell).floor() as i64,
         );
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let k = (cx.saturating_add(dx), cy.saturating_add(dy));
-                out.extend(self.cell_range(k).iter().copied().filter(|&j| {
-                    j as usize != i && (positions[j as usize] - p).norm_squared() <= r2
-                }));
+        match &self.cells {
+            Cells::Dense {
+                x0,
+                y0,
+                w,
+                h,
+                start,
+            } => {
+                // The three cells of a row are consecutive in `order`: one range per row.
+                let x = cx.saturating_sub(*x0);
+                let (xa, xb) = (x.saturating_sub(1).max(0), x.saturating_add(1).min(w - 1));
+                if xa <= xb {
+                    for dy in -1..=1 {
+                        let y = cy.saturating_add(dy).saturating_sub(*y0);
+                        if y < 0 || y >= *h {
+                            continue;
+                        }
+                        let (ca, cb) = ((xa + y * w) as usize, (xb + y * w) as usize);
+                        self.scan(start[ca] as usize, start[cb + 1] as usize, i, p, r2, out);
+                    }
+                }
+            }
+            Cells::Hashed(map) => {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let k = (cx.saturating_add(dx), cy.saturating_add(dy));
+                        if let Some(&(a, b)) = map.get(&k) {
+                            self.scan(a as usize, b as usize, i, p, r2, out);
+                        }
+                    }
+                }
             }
         }
         out.sort_unstable();

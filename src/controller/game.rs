@@ -298,6 +298,10 @@ struct Scratch {
     candidates: Vec<(Vec2, f64)>,
     /// Every player's gradient and preferred strategy in a round of Algorithm 1.
     preferred: Vec<(Vec2, Vec2)>,
+    /// Every player's gradient at the first round.
+    gradients: Vec<Vec2>,
+    /// Robot i's cohesion targets at the final strategies.
+    targets: Vec<Vec2>,
 }
 
 /// One player's best response.
@@ -457,11 +461,25 @@ impl<'a> Game<'a> {
     /// Gradient of J_a at the point y, given all strategies x.
     #[inline(always)]
     fn gradient_at(&self, a: usize, y: Vec2, x: &[Vec2]) -> Vec2 {
+        let targets = self.neighbours.get(a).iter();
+        self.gradient_over(a, y, targets.map(|&b| self.cohesion_target(a, b, x[b])))
+    }
+
+    /// [`Game::gradient_at`] from player a's cohesion targets (see
+    /// [`Game::cohesion_targets`]): the same value.
+    fn gradient_with(&self, a: usize, y: Vec2, targets: &[Vec2]) -> Vec2 {
+        self.gradient_over(a, y, targets.iter().copied())
+    }
+
+    /// The gradient of J_a at y with the cohesion targets `targets` (drawn only with
+    /// cohesion).
+    #[inline(always)]
+    fn gradient_over(&self, a: usize, y: Vec2, targets: impl Iterator<Item = Vec2>) -> Vec2 {
         let pr = self.params;
         let mut g = (y - self.goals[a]) * (2.0 * pr.beta1);
         if pr.beta2 != 0.0 {
-            for &b in self.neighbours.get(a) {
-                g += (y - self.cohesion_target(a, b, x[b])) * (2.0 * pr.beta2);
+            for z in targets {
+                g += (y - z) * (2.0 * pr.beta2);
             }
         }
         if pr.beta3 != 0.0 {
@@ -470,6 +488,74 @@ impl<'a> Game<'a> {
             }
         }
         g
+    }
+
+    /// Every player's gradient at its own position while every strategy is still that
+    /// position (x = p, the first round of Algorithm 1), into `out`: bit for bit
+    /// [`Game::gradient_at`]`(a, p_a, p)`, with each pair's cohesion direction computed once
+    /// instead of once per side (the direction from p_a to p_b is minus the one from p_b to
+    /// p_a, exactly in floating point, and so are its products).
+    ///
+    /// The terms are added in each player's own order (goal; cohesion over its neighbours,
+    /// ascending; obstacles): player b's terms for its neighbours a < b are added while
+    /// player a is visited, before b's own visit adds those for its neighbours above b. That
+    /// needs every neighbour relation below to go both ways (c in N(a), c < a => a in N(c)),
+    /// which `build` gives: N(0) holds every player, and for a, b > 0 both tests are the
+    /// same distance test.
+    fn gradients_at_start(&self, out: &mut Vec<Vec2>) {
+        let pr = self.params;
+        let n = self.p.len();
+        out.clear();
+        out.extend((0..n).map(|a| (self.p[a] - self.goals[a]) * (2.0 * pr.beta1)));
+        if pr.beta2 != 0.0 {
+            let w = 2.0 * pr.beta2;
+            let r = pr.ideal_distance;
+            for a in 0..n {
+                let pa = self.p[a];
+                for &b in self.neighbours.get(a) {
+                    if b < a {
+                        debug_assert!(self.neighbours.get(b).binary_search(&a).is_ok());
+                        continue;
+                    }
+                    let pb = self.p[b];
+                    let both = self.neighbours.get(b).binary_search(&a).is_ok();
+                    let u = pa - pb;
+                    let norm = u.norm();
+                    if norm > 1e-9 {
+                        let dir = u / norm;
+                        out[a] += (pa - (pb + dir * r)) * w;
+                        if both {
+                            out[b] += (pb - (pa + (-dir) * r)) * w;
+                        }
+                    } else {
+                        out[a] += (pa - self.cohesion_target(a, b, pb)) * w;
+                        if both {
+                            out[b] += (pb - self.cohesion_target(b, a, pa)) * w;
+                        }
+                    }
+                }
+            }
+        }
+        if pr.beta3 != 0.0 {
+            for (a, g) in out.iter_mut().enumerate() {
+                let pa = self.p[a];
+                for &k in self.obstacles_of.get(a) {
+                    *g -= (pa - self.obstacles[k]) * (2.0 * pr.beta3);
+                }
+            }
+        }
+    }
+
+    /// Player a's cohesion targets for the strategies x, in the order of its neighbours,
+    /// into `out` (for several gradients and costs of a at the same x).
+    fn cohesion_targets(&self, a: usize, x: &[Vec2], out: &mut Vec<Vec2>) {
+        out.clear();
+        out.extend(
+            self.neighbours
+                .get(a)
+                .iter()
+                .map(|&b| self.cohesion_target(a, b, x[b])),
+        );
     }
 
     /// The centres of player a's constraints |y - q| >= tau that some strategy within the
@@ -517,9 +603,15 @@ impl<'a> Game<'a> {
     /// player's first (their chains of square roots and divisions overlap in the CPU).
     #[inline(always)]
     fn preferred(&self, a: usize, x: &[Vec2]) -> (Vec2, Vec2) {
+        self.step_from(a, self.gradient_at(a, self.p[a], x))
+    }
+
+    /// Player a's preferred strategy from its cost gradient `grad` at p_a: (grad, p_a +
+    /// the step of its action rule).
+    #[inline(always)]
+    fn step_from(&self, a: usize, grad: Vec2) -> (Vec2, Vec2) {
         let pr = self.params;
         let pa = self.p[a];
-        let grad = self.gradient_at(a, pa, x);
         let h = self.curvature(a);
         let gn = grad.norm();
         let step = if gn <= 1e-12 || !gn.is_finite() {
@@ -696,14 +788,20 @@ impl<'a> Game<'a> {
 
     /// The goal, cohesion and obstacle terms of J_a(y), given all strategies x.
     fn cost_terms(&self, a: usize, y: Vec2, x: &[Vec2]) -> [f64; 3] {
+        let targets = self.neighbours.get(a).iter();
+        self.cost_terms_over(a, y, targets.map(|&b| self.cohesion_target(a, b, x[b])))
+    }
+
+    /// [`Game::cost_terms`] from player a's cohesion targets: the same values.
+    fn cost_terms_with(&self, a: usize, y: Vec2, targets: &[Vec2]) -> [f64; 3] {
+        self.cost_terms_over(a, y, targets.iter().copied())
+    }
+
+    /// The terms of J_a(y) with the cohesion targets `targets`.
+    fn cost_terms_over(&self, a: usize, y: Vec2, targets: impl Iterator<Item = Vec2>) -> [f64; 3] {
         let pr = self.params;
         let goal = pr.beta1 * (y - self.goals[a]).norm_squared();
-        let cohesion: f64 = self
-            .neighbours
-            .get(a)
-            .iter()
-            .map(|&b| pr.beta2 * (y - self.cohesion_target(a, b, x[b])).norm_squared())
-            .sum();
+        let cohesion: f64 = targets.map(|z| pr.beta2 * (y - z).norm_squared()).sum();
         let obstacle: f64 = self
             .obstacles_of
             .get(a)
@@ -770,9 +868,17 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
         // (simultaneous, so every robot that plays the same game predicts the same
         // equilibrium), relaxed towards it by lambda.
         scratch.preferred.clear();
-        scratch
-            .preferred
-            .extend((0..n).map(|a| game.preferred(a, &x)));
+        if it == 1 {
+            game.gradients_at_start(&mut scratch.gradients);
+            let gradients = &scratch.gradients;
+            scratch
+                .preferred
+                .extend((0..n).map(|a| game.step_from(a, gradients[a])));
+        } else {
+            scratch
+                .preferred
+                .extend((0..n).map(|a| game.preferred(a, &x)));
+        }
         for a in 0..n {
             let (grad, preferred) = scratch.preferred[a];
             let br = game.respond(a, &x, grad, preferred, &mut scratch).strategy;
@@ -795,12 +901,21 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     }
     // Robot i adopts its best response to the estimated strategies: feasible by
     // construction (a relaxed iterate need not be).
-    let own = game.best_response(0, &x, &mut scratch);
+    // Its cohesion targets depend on the others' strategies only, which its choice leaves
+    // as they are: computed once for its gradient, the residual and its cost terms.
+    let mut targets = std::mem::take(&mut scratch.targets);
+    game.cohesion_targets(0, &x, &mut targets);
+    let (grad, preferred) = game.step_from(0, game.gradient_with(0, game.p[0], &targets));
+    let own = game.respond(0, &x, grad, preferred, &mut scratch);
     x[0] = own.strategy;
     diag.active_constraints = own.broken;
     diag.fallback = own.fallback;
-    diag.nash_residual = game.residual(&x);
-    diag.cost_terms = game.cost_terms(0, x[0], &x);
+    diag.nash_residual = (1..n).map(|a| game.gradient_at(a, x[a], &x).norm()).fold(
+        0.0f64.max(game.gradient_with(0, x[0], &targets).norm()),
+        f64::max,
+    );
+    diag.cost_terms = game.cost_terms_with(0, x[0], &targets);
+    scratch.targets = targets;
     diag.estimates = x[1..].to_vec();
     let own = x[0];
     SOLVE.with(|s| s.set((x, next, scratch)));
@@ -1138,5 +1253,65 @@ mod tests {
             constrained > checked / 4,
             "{constrained} of {checked} constrained"
         );
+    }
+
+    /// The first round's gradients, computed pairwise, and the targets-based gradient and
+    /// costs of the last round equal the plain per-player ones bit for bit, on games with
+    /// players out of each other's range, coincident players and no cohesion.
+    #[test]
+    fn shared_gradients_equal_the_plain_ones_exactly() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let bits = |v: Vec2| (v.x.to_bits(), v.y.to_bits());
+        let mut gradients = Vec::new();
+        let mut targets = Vec::new();
+        let mut compared = 0;
+        for trial in 0..2000 {
+            let params = GameParams {
+                beta2: if trial % 9 == 8 { 0.0 } else { 1.0 },
+                ..GameParams::default()
+            };
+            let spread = if trial % 2 == 0 { 1.5 } else { 4.0 };
+            let mut pt = |s: f64| v2(rng.random_range(-s..s), rng.random_range(-s..s));
+            let mut neighbours: Vec<Vec2> = (0..1 + trial % 12).map(|_| pt(spread)).collect();
+            if trial % 13 == 12 {
+                // Two players at one point: the degenerate direction.
+                let first = neighbours[0];
+                neighbours.push(first);
+            }
+            let obs = Observation {
+                position: v2(0.0, 0.0),
+                neighbours,
+                obstacles: (0..trial % 3).map(|_| pt(spread)).collect(),
+                goal: pt(10.0),
+                ..Default::default()
+            };
+            let game = Game::new(&params, &obs);
+            game.gradients_at_start(&mut gradients);
+            for a in 0..game.p.len() {
+                let plain = game.gradient_at(a, game.p[a], &game.p);
+                assert_eq!(bits(gradients[a]), bits(plain), "trial {trial}, player {a}");
+                compared += 1;
+            }
+            let x: Vec<Vec2> = game.p.iter().map(|p| p + pt(params.alpha)).collect();
+            game.cohesion_targets(0, &x, &mut targets);
+            for y in [game.p[0], x[0]] {
+                assert_eq!(
+                    bits(game.gradient_with(0, y, &targets)),
+                    bits(game.gradient_at(0, y, &x)),
+                    "trial {trial}"
+                );
+                let (with, plain) = (
+                    game.cost_terms_with(0, y, &targets),
+                    game.cost_terms(0, y, &x),
+                );
+                assert_eq!(
+                    with.map(f64::to_bits),
+                    plain.map(f64::to_bits),
+                    "trial {trial}"
+                );
+            }
+        }
+        assert!(compared > 10_000, "{compared} gradients compared");
     }
 }
