@@ -1288,9 +1288,9 @@ mod tests {
             };
             let game = Game::new(&params, &obs);
             game.gradients_at_start(&mut gradients);
-            for a in 0..game.p.len() {
+            for (a, got) in gradients.iter().enumerate() {
                 let plain = game.gradient_at(a, game.p[a], &game.p);
-                assert_eq!(bits(gradients[a]), bits(plain), "trial {trial}, player {a}");
+                assert_eq!(bits(*got), bits(plain), "trial {trial}, player {a}");
                 compared += 1;
             }
             let x: Vec<Vec2> = game.p.iter().map(|p| p + pt(params.alpha)).collect();
