@@ -42,6 +42,10 @@ impl Ell {
         let mut cols = Vec::with_capacity(n * width);
         for i in 0..n {
             let row = of(i);
+            assert!(
+                row.iter().all(|&j| (j as usize) < n),
+                "row {i} lists a robot past {n}"
+            );
             cols.extend_from_slice(row);
             cols.extend(std::iter::repeat_n(i as u32, width - row.len()));
         }
@@ -50,9 +54,41 @@ impl Ell {
 
     /// y = (L + shift I) x.
     pub fn apply(&self, shift: f64, x: &[f64], y: &mut [f64]) {
-        let w = self.width as f64 + shift;
-        for ((yi, xi), row) in y.iter_mut().zip(x).zip(self.cols.chunks_exact(self.width)) {
-            let s: f64 = row.iter().map(|&j| x[j as usize]).sum();
+        // The usual widths with the row length known to the compiler (unrolled, no
+        // per-row loop); the same sums in the same order either way.
+        match self.width {
+            4 => self.apply_width::<4>(shift, x, y),
+            5 => self.apply_width::<5>(shift, x, y),
+            6 => self.apply_width::<6>(shift, x, y),
+            7 => self.apply_width::<7>(shift, x, y),
+            8 => self.apply_width::<8>(shift, x, y),
+            9 => self.apply_width::<9>(shift, x, y),
+            10 => self.apply_width::<10>(shift, x, y),
+            11 => self.apply_width::<11>(shift, x, y),
+            12 => self.apply_width::<12>(shift, x, y),
+            13 => self.apply_width::<13>(shift, x, y),
+            14 => self.apply_width::<14>(shift, x, y),
+            15 => self.apply_width::<15>(shift, x, y),
+            16 => self.apply_width::<16>(shift, x, y),
+            _ => {
+                let w = self.width as f64 + shift;
+                for ((yi, xi), row) in y.iter_mut().zip(x).zip(self.cols.chunks_exact(self.width)) {
+                    let s: f64 = row.iter().map(|&j| x[j as usize]).sum();
+                    *yi = w * xi - s;
+                }
+            }
+        }
+    }
+
+    /// [`Ell::apply`] for rows `W` wide.
+    fn apply_width<const W: usize>(&self, shift: f64, x: &[f64], y: &mut [f64]) {
+        let w = W as f64 + shift;
+        // Every column is below n (the rows are neighbour lists of the n robots): clamping
+        // to the last entry changes nothing, and lets the compiler drop the bounds checks.
+        let last = x.len().saturating_sub(1);
+        for ((yi, xi), row) in y.iter_mut().zip(x).zip(self.cols.chunks_exact(W)) {
+            let row: &[u32; W] = row.try_into().expect("rows are W wide");
+            let s: f64 = row.iter().map(|&j| x[(j as usize).min(last)]).sum();
             *yi = w * xi - s;
         }
     }
@@ -87,6 +123,8 @@ struct Level {
     /// Work vectors: iterate, residual.
     x: Vec<f64>,
     r: Vec<f64>,
+    /// OMEGA / diagonal: the damped Jacobi step's factors.
+    step: Vec<f64>,
 }
 
 /// The multigrid hierarchy of one graph.
@@ -95,8 +133,11 @@ pub struct Amg {
     levels: Vec<Level>,
     /// Cholesky factor of the coarsest matrix.
     coarsest: nalgebra::Cholesky<f64, nalgebra::Dyn>,
-    /// Right-hand sides of the levels below the first.
+    /// Right-hand sides and solutions of the levels below the first.
     rhs: Vec<Vec<f64>>,
+    sol: Vec<Vec<f64>>,
+    /// The coarsest level's right-hand side, solved in place.
+    coarse: nalgebra::DVector<f64>,
 }
 
 impl Amg {
@@ -123,6 +164,7 @@ impl Amg {
             let coarse = galerkin(&a, &aggregate, count);
             let n = a.len();
             levels.push(Level {
+                step: a.diag.iter().map(|d| OMEGA / d).collect(),
                 a,
                 aggregate,
                 x: vec![0.0; n],
@@ -145,79 +187,80 @@ impl Amg {
             .map(|l| vec![0.0; l.a.len()])
             .collect();
         rhs.push(vec![0.0; m]);
+        let sol = rhs.clone();
         Some(Self {
             levels,
             coarsest,
             rhs,
+            sol,
+            coarse: nalgebra::DVector::zeros(m),
         })
     }
 
     /// z = M^-1 r, M the V-cycle's approximation of L + sigma I.
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
         if self.levels.is_empty() {
-            let v = self
-                .coarsest
-                .solve(&nalgebra::DVector::from_column_slice(r));
-            z.copy_from_slice(v.as_slice());
+            self.solve_coarsest(r, z);
             return;
         }
         self.cycle(0, r, z);
     }
 
+    /// The coarsest level's exact solve of `b`, into `out`.
+    fn solve_coarsest(&mut self, b: &[f64], out: &mut [f64]) {
+        self.coarse.as_mut_slice().copy_from_slice(b);
+        self.coarsest.solve_mut(&mut self.coarse);
+        out.copy_from_slice(self.coarse.as_slice());
+    }
+
     /// One V-cycle on level `k` for the right-hand side `b`, into `out`.
     fn cycle(&mut self, k: usize, b: &[f64], out: &mut [f64]) {
-        let (head, _) = self.levels.split_at_mut(k + 1);
-        let level = &mut head[k];
-        let n = level.a.len();
-        let x = &mut level.x[..n];
-        let r = &mut level.r[..n];
-        let diag = &level.a.diag[..n];
-        // Pre-smoothing from x = 0.
-        x.fill(0.0);
-        for sweep in 0..SWEEPS {
-            if sweep > 0 {
-                level.a.apply(x, r);
-                for i in 0..n {
-                    x[i] += OMEGA * (b[i] - r[i]) / diag[i];
-                }
-            } else {
-                for i in 0..n {
-                    x[i] = OMEGA * b[i] / diag[i];
-                }
-            }
-        }
-        // Coarse correction: restrict the residual (sum over each aggregate), solve below,
-        // prolong (add to every member).
-        level.a.apply(x, r);
-        let mut coarse_b = std::mem::take(&mut self.rhs[k]);
-        coarse_b.fill(0.0);
         {
-            let level = &self.levels[k];
+            let level = &mut self.levels[k];
+            let n = level.a.len();
+            let (x, r, step) = (&mut level.x[..n], &mut level.r[..n], &level.step[..n]);
+            // Pre-smoothing from x = 0 (its first sweep is x = step b).
+            for sweep in 0..SWEEPS {
+                if sweep == 0 {
+                    for i in 0..n {
+                        x[i] = step[i] * b[i];
+                    }
+                } else {
+                    level.a.apply(x, r);
+                    for i in 0..n {
+                        x[i] += step[i] * (b[i] - r[i]);
+                    }
+                }
+            }
+            // Coarse correction: restrict the residual (sum over each aggregate), solve
+            // below, prolong (add to every member).
+            level.a.apply(x, r);
+            let coarse_b = &mut self.rhs[k];
+            coarse_b.fill(0.0);
             for i in 0..n {
-                coarse_b[level.aggregate[i] as usize] += b[i] - level.r[i];
+                coarse_b[level.aggregate[i] as usize] += b[i] - r[i];
             }
         }
-        let mut coarse_x = vec![0.0; coarse_b.len()];
+        let coarse_b = std::mem::take(&mut self.rhs[k]);
+        let mut coarse_x = std::mem::take(&mut self.sol[k]);
         if k + 1 < self.levels.len() {
             self.cycle(k + 1, &coarse_b, &mut coarse_x);
         } else {
-            let v = self
-                .coarsest
-                .solve(&nalgebra::DVector::from_column_slice(&coarse_b));
-            coarse_x.copy_from_slice(v.as_slice());
+            self.solve_coarsest(&coarse_b, &mut coarse_x);
         }
         self.rhs[k] = coarse_b;
         let level = &mut self.levels[k];
-        let x = &mut level.x[..n];
-        let r = &mut level.r[..n];
+        let n = level.a.len();
+        let (x, r, step) = (&mut level.x[..n], &mut level.r[..n], &level.step[..n]);
         for i in 0..n {
             x[i] += coarse_x[level.aggregate[i] as usize];
         }
+        self.sol[k] = coarse_x;
         // Post-smoothing (the same sweeps: a symmetric preconditioner).
         for _ in 0..SWEEPS {
             level.a.apply(x, r);
             for i in 0..n {
-                x[i] += OMEGA * (b[i] - r[i]) / level.a.diag[i];
+                x[i] += step[i] * (b[i] - r[i]);
             }
         }
         out.copy_from_slice(x);

@@ -395,6 +395,49 @@ impl Neighbours {
     }
 }
 
+/// A fused pass over vectors of length `n` with K sums: `body(j, len, acc)` handles entries
+/// j..j + len (adding entry j + k's terms to acc[s][k]), eight at a time and then the rest;
+/// returns the K sums. Eight lanes, as in [`dot`]: the additions overlap and, the length of
+/// a whole chunk being known, the loops vectorise.
+#[inline(always)]
+fn fused<const K: usize>(
+    n: usize,
+    mut body: impl FnMut(usize, usize, &mut [[f64; 8]; K]),
+) -> [f64; K] {
+    let mut acc = [[0.0f64; 8]; K];
+    let whole = n - n % 8;
+    let mut j = 0;
+    while j < whole {
+        body(j, 8, &mut acc);
+        j += 8;
+    }
+    body(whole, n - whole, &mut acc);
+    acc.map(|a| ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7])))
+}
+
+/// Several dot products in one pass over the vectors, each exactly [`dot`]'s.
+fn dots<const K: usize>(pairs: [(&[f64], &[f64]); K]) -> [f64; K] {
+    let n = pairs.first().map_or(0, |p| p.0.len());
+    let mut acc = [[0.0f64; 8]; K];
+    let whole = n - n % 8;
+    let mut start = 0;
+    while start < whole {
+        for (acc, (a, b)) in acc.iter_mut().zip(&pairs) {
+            let (x, y) = (&a[start..start + 8], &b[start..start + 8]);
+            for k in 0..8 {
+                acc[k] += x[k] * y[k];
+            }
+        }
+        start += 8;
+    }
+    std::array::from_fn(|j| {
+        let (a, b) = pairs[j];
+        let acc = &acc[j];
+        let tail: f64 = a[whole..].iter().zip(&b[whole..]).map(|(x, y)| x * y).sum();
+        ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    })
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     // Eight partial sums: the additions overlap and vectorise (one running sum is bound by
     // the latency of each addition).
@@ -592,19 +635,24 @@ fn lobpcg_lambda2_with(
             theta = dot(x, lx);
         }
         // Residual r = L x - theta x (into w), its norm.
-        for i in 0..n {
-            w[i] = lx[i] - theta * x[i];
-        }
-        if dot(w, w).sqrt() <= EIGEN_TOLERANCE * theta.abs() {
+        let [rr] = fused(n, |j, len, acc| {
+            let (w, lx, x) = (&mut w[j..j + len], &lx[j..j + len], &x[j..j + len]);
+            for k in 0..len {
+                w[k] = lx[k] - theta * x[k];
+                acc[0][k] += w[k] * w[k];
+            }
+        });
+        if rr.sqrt() <= EIGEN_TOLERANCE * theta.abs() {
             break;
         }
         iterations += 1;
-        // w = T r (T the preconditioner), off the constant vector, then orthogonal to x
-        // (Gram-Schmidt, repeated when it cancelled most of w), normalised.
+        // w = T r (T the preconditioner), off the constant vector and orthogonal to x
+        // (classical Gram-Schmidt against both at once, repeated when it cancelled most of
+        // w: x is orthogonal to the constant vector), normalised.
         match amg.as_mut() {
             Some(amg) => {
-                lw.copy_from_slice(w);
-                amg.apply(lw, w);
+                amg.apply(w, lw);
+                w.copy_from_slice(lw);
             }
             None => {
                 for i in 0..n {
@@ -612,21 +660,34 @@ fn lobpcg_lambda2_with(
                 }
             }
         }
-        deflate(w);
-        let mut norm = dot(w, w).sqrt();
-        let before = norm;
+        let mut norm = f64::NAN;
+        let mut before = f64::NAN;
         for pass in 0..2 {
-            let last = norm;
-            let c = dot(x, w);
-            for i in 0..n {
-                w[i] -= c * x[i];
+            let [sum, xw, ww] = fused(n, |j, len, acc| {
+                let (w, x) = (&w[j..j + len], &x[j..j + len]);
+                for k in 0..len {
+                    acc[0][k] += w[k];
+                    acc[1][k] += x[k] * w[k];
+                    acc[2][k] += w[k] * w[k];
+                }
+            });
+            let (mean, c, last) = (sum / n as f64, xw, ww.sqrt());
+            if pass == 0 {
+                before = last;
             }
-            norm = dot(w, w).sqrt();
+            let [after] = fused(n, |j, len, acc| {
+                let (w, x) = (&mut w[j..j + len], &x[j..j + len]);
+                for k in 0..len {
+                    w[k] -= mean + c * x[k];
+                    acc[0][k] += w[k] * w[k];
+                }
+            });
+            norm = after.sqrt();
             if pass == 0 && norm > 0.5 * last {
                 break;
             }
         }
-        if norm == 0.0 || norm <= 1e-10 * before {
+        if norm == 0.0 || norm <= 1e-10 * before || !norm.is_finite() {
             break;
         }
         let scale = 1.0 / norm;
@@ -634,21 +695,34 @@ fn lobpcg_lambda2_with(
         apply(w, lw);
         // p orthonormal to x and w, with L p alongside.
         if have_p {
-            let mut norm = dot(p, p).sqrt();
-            let before = norm;
+            let mut norm = f64::NAN;
+            let mut before = f64::NAN;
             for pass in 0..2 {
-                let last = norm;
-                let (cx, cw) = (dot(x, p), dot(w, p));
-                for i in 0..n {
-                    p[i] -= cx * x[i] + cw * w[i];
-                    lp[i] -= cx * lx[i] + cw * lw[i];
+                let [pp, cx, cw] = dots([(&*p, &*p), (&*x, &*p), (&*w, &*p)]);
+                let last = pp.sqrt();
+                if pass == 0 {
+                    before = last;
                 }
-                norm = dot(p, p).sqrt();
+                let [after] = fused(n, |j, len, acc| {
+                    let (p, lp) = (&mut p[j..j + len], &mut lp[j..j + len]);
+                    let (x, lx, w, lw) = (
+                        &x[j..j + len],
+                        &lx[j..j + len],
+                        &w[j..j + len],
+                        &lw[j..j + len],
+                    );
+                    for k in 0..len {
+                        p[k] -= cx * x[k] + cw * w[k];
+                        lp[k] -= cx * lx[k] + cw * lw[k];
+                        acc[0][k] += p[k] * p[k];
+                    }
+                });
+                norm = after.sqrt();
                 if pass == 0 && norm > 0.5 * last {
                     break;
                 }
             }
-            if norm == 0.0 || norm <= 1e-10 * before {
+            if norm == 0.0 || norm <= 1e-10 * before || !norm.is_finite() {
                 have_p = false;
             } else {
                 let scale = 1.0 / norm;
@@ -662,18 +736,34 @@ fn lobpcg_lambda2_with(
         let m = if have_p { 3 } else { 2 };
         let mut a = nalgebra::DMatrix::zeros(m, m);
         a[(0, 0)] = theta;
-        a[(1, 1)] = dot(w, lw);
-        let xw = 0.5 * (dot(x, lw) + dot(w, lx));
-        a[(0, 1)] = xw;
-        a[(1, 0)] = xw;
         if have_p {
-            a[(2, 2)] = dot(p, lp);
-            let xp = 0.5 * (dot(x, lp) + dot(p, lx));
-            let wp = 0.5 * (dot(w, lp) + dot(p, lw));
+            let [ww, xlw, wlx, pp, xlp, plx, wlp, plw] = dots([
+                (&*w, &*lw),
+                (&*x, &*lw),
+                (&*w, &*lx),
+                (&*p, &*lp),
+                (&*x, &*lp),
+                (&*p, &*lx),
+                (&*w, &*lp),
+                (&*p, &*lw),
+            ]);
+            a[(1, 1)] = ww;
+            let xw = 0.5 * (xlw + wlx);
+            a[(0, 1)] = xw;
+            a[(1, 0)] = xw;
+            a[(2, 2)] = pp;
+            let xp = 0.5 * (xlp + plx);
+            let wp = 0.5 * (wlp + plw);
             a[(0, 2)] = xp;
             a[(2, 0)] = xp;
             a[(1, 2)] = wp;
             a[(2, 1)] = wp;
+        } else {
+            let [ww, xlw, wlx] = dots([(&*w, &*lw), (&*x, &*lw), (&*w, &*lx)]);
+            a[(1, 1)] = ww;
+            let xw = 0.5 * (xlw + wlx);
+            a[(0, 1)] = xw;
+            a[(1, 0)] = xw;
         }
         let eig = nalgebra::SymmetricEigen::new(a);
         let k = (0..m)
@@ -682,16 +772,26 @@ fn lobpcg_lambda2_with(
         let c = eig.eigenvectors.column(k);
         theta = eig.eigenvalues[k];
         // New p = c1 w + c2 p (the part of the new x outside the old one); new x = c0 x + p;
-        // the L-products alike.
+        // the L-products alike; then x normalised.
         let (c0, c1, c2) = (c[0], c[1], if have_p { c[2] } else { 0.0 });
-        for i in 0..n {
-            p[i] = c1 * w[i] + c2 * p[i];
-            lp[i] = c1 * lw[i] + c2 * lp[i];
-            x[i] = c0 * x[i] + p[i];
-            lx[i] = c0 * lx[i] + lp[i];
-        }
+        let [xx] = fused(n, |j, len, acc| {
+            let (p, lp, x, lx) = (
+                &mut p[j..j + len],
+                &mut lp[j..j + len],
+                &mut x[j..j + len],
+                &mut lx[j..j + len],
+            );
+            let (w, lw) = (&w[j..j + len], &lw[j..j + len]);
+            for k in 0..len {
+                p[k] = c1 * w[k] + c2 * p[k];
+                lp[k] = c1 * lw[k] + c2 * lp[k];
+                x[k] = c0 * x[k] + p[k];
+                lx[k] = c0 * lx[k] + lp[k];
+                acc[0][k] += x[k] * x[k];
+            }
+        });
         have_p = true;
-        let scale = 1.0 / dot(x, x).sqrt();
+        let scale = 1.0 / xx.sqrt();
         for i in 0..n {
             x[i] *= scale;
             lx[i] *= scale;
