@@ -14,6 +14,15 @@ const COARSEST: usize = 200;
 const SWEEPS: usize = 1;
 /// Jacobi damping.
 const OMEGA: f64 = 0.6;
+/// Scale of the coarse correction. Piecewise-constant prolongation undershoots the smooth
+/// error (plain aggregation's known weakness); over-correcting makes up for much of it. The
+/// preconditioner stays symmetric positive definite for any positive scale (the correction
+/// is scale x P C P^T with C symmetric positive definite, so the cycle's error propagation
+/// stays below one in the A-norm). 1.8 cuts the LOBPCG iterations by a quarter to a third
+/// from 3,000 robots up (`cargo test --release --lib lambda2_preconditioners -- --nocapture`:
+/// 10,000 robots cold 127 -> 90, 3,000 69 -> 56; 10,000 warm-started from frame to frame of
+/// a drifting swarm, median 91 -> 64), and a little at 300 to 1,500 (27 -> 26, 37 -> 34).
+const COARSE_CORRECTION: f64 = 1.8;
 
 /// A symmetric sparse matrix in compressed rows, with its diagonal apart.
 #[derive(Debug, Default)]
@@ -253,7 +262,7 @@ impl Amg {
         let n = level.a.len();
         let (x, r, step) = (&mut level.x[..n], &mut level.r[..n], &level.step[..n]);
         for i in 0..n {
-            x[i] += coarse_x[level.aggregate[i] as usize];
+            x[i] += COARSE_CORRECTION * coarse_x[level.aggregate[i] as usize];
         }
         self.sol[k] = coarse_x;
         // Post-smoothing (the same sweeps: a symmetric preconditioner).
@@ -428,25 +437,37 @@ mod tests {
         let (s1, s2) = (dot(&v, &mu), dot(&u, &mv));
         assert!((s1 - s2).abs() < 1e-9 * s1.abs().max(1.0), "{s1} vs {s2}");
         assert!(dot(&u, &mu) > 0.0);
-        // A good preconditioner: preconditioned Richardson iteration on A x = u reduces the
-        // residual by a large factor in a few steps (unpreconditioned Jacobi would not).
-        let mut x = vec![0.0; n];
-        let mut z = vec![0.0; n];
-        let r0 = dot(&u, &u).sqrt();
-        let mut r = u.clone();
-        for _ in 0..10 {
-            amg.apply(&r, &mut z);
-            // Steepest descent step in the M-inner product.
-            let az = a(&z);
-            let step = dot(&r, &z) / dot(&z, &az);
-            for i in 0..n {
-                x[i] += step * z[i];
+        // A good preconditioner for a conjugate-gradient-type solver (LOBPCG is one): ten
+        // steps of preconditioned CG on A x = u reduce the residual a thousandfold, and far
+        // more than ten steps of plain CG do.
+        let cg = |amg: &mut Option<&mut Amg>| {
+            let mut r = u.clone();
+            let mut z = vec![0.0; n];
+            let mut precondition = |r: &[f64], z: &mut [f64]| match amg {
+                Some(amg) => amg.apply(r, z),
+                None => z.copy_from_slice(r),
+            };
+            precondition(&r, &mut z);
+            let mut p = z.clone();
+            let mut rz = dot(&r, &z);
+            for _ in 0..10 {
+                let ap = a(&p);
+                let step = rz / dot(&p, &ap);
+                for i in 0..n {
+                    r[i] -= step * ap[i];
+                }
+                precondition(&r, &mut z);
+                let next = dot(&r, &z);
+                for i in 0..n {
+                    p[i] = z[i] + next / rz * p[i];
+                }
+                rz = next;
             }
-            let ax = a(&x);
-            r = (0..n).map(|i| u[i] - ax[i]).collect();
-        }
-        let ratio = dot(&r, &r).sqrt() / r0;
-        assert!(ratio < 1e-2, "residual reduced only to {ratio:e}");
+            dot(&r, &r).sqrt() / dot(&u, &u).sqrt()
+        };
+        let (with, plain) = (cg(&mut Some(&mut amg)), cg(&mut None));
+        assert!(with < 1e-3, "residual reduced only to {with:e}");
+        assert!(with < plain / 100.0, "{with:e} against {plain:e} without");
     }
 
     #[test]
