@@ -1,8 +1,9 @@
 //! The cost of one robot's game, without physics or scheduling: `cargo bench --bench game
 //! [-- N]` takes the observations of the N-robot bench swarm (default 1,000) at step 30 and
-//! times the game controller's decision on each, 15 rounds of 10; prints the median and the
-//! fastest round, in nanoseconds per decision. Under `cargo test` (no `--bench` argument) it
-//! makes one short round, as a check that it still runs.
+//! times the game controller's decision on each, 15 rounds of 10 with the estimated
+//! neighbour strategies kept in the decisions and 15 without (alternated); prints the median
+//! and the fastest round of each, in nanoseconds per decision. Under `cargo test` (no
+//! `--bench` argument) it makes one short round of each, as a check that it still runs.
 
 use gamenav::controller::Observation;
 use gamenav::sim::{Frame, Observer};
@@ -49,23 +50,33 @@ fn main() {
     };
     let mut sim = gamenav::sim::Simulation::new(w.clone());
     sim.run(grab.at, &mut [&mut grab]).expect("the run");
-    let controller =
+    let mut controller =
         gamenav::controller::Method::Game.controller(&w.game, w.control_period, w.team.max_speed);
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-    let mut times = Vec::new();
-    for _ in 0..rounds {
+    // Rounds alternate between decisions that keep the estimated neighbour strategies (as
+    // for a recording of the game's internals) and decisions without them (headless runs).
+    let mut times = [Vec::new(), Vec::new()];
+    for round in 0..2 * rounds {
+        let keep = round % 2 == 0;
+        controller.keep_estimates(keep);
         let start = std::time::Instant::now();
         for _ in 0..per_round {
             for o in &grab.observations {
                 let d = controller.decide(o, &mut rng);
                 assert!(gamenav::geom::finite(d.velocity), "non-finite velocity");
+                assert_eq!(
+                    d.diagnostics.estimates.len(),
+                    if keep { o.neighbours.len() } else { 0 }
+                );
                 std::hint::black_box(d);
             }
         }
         let decisions = (per_round * grab.observations.len()) as f64;
-        times.push(start.elapsed().as_secs_f64() / decisions * 1e9);
+        times[usize::from(!keep)].push(start.elapsed().as_secs_f64() / decisions * 1e9);
     }
-    times.sort_by(f64::total_cmp);
+    for t in &mut times {
+        t.sort_by(f64::total_cmp);
+    }
     let neighbours = grab
         .observations
         .iter()
@@ -74,9 +85,12 @@ fn main() {
         / grab.observations.len() as f64;
     println!(
         "{} games, {neighbours:.1} neighbours each on average: median {:.0} ns per decision \
-         (fastest round {:.0})",
+         (fastest round {:.0}); without the estimates kept, as in headless runs, {:.0} \
+         (fastest {:.0})",
         grab.observations.len(),
-        times[times.len() / 2],
-        times[0]
+        times[0][times[0].len() / 2],
+        times[0][0],
+        times[1][times[1].len() / 2],
+        times[1][0]
     );
 }

@@ -178,6 +178,10 @@ struct Counter {
 }
 
 impl Observer for Counter {
+    fn wants_estimates(&self) -> bool {
+        false
+    }
+
     fn on_frame(&mut self, _: &World, f: &crate::sim::Frame) -> anyhow::Result<()> {
         self.frames += 1;
         self.eigensolver += f.eigensolver_iterations as u64;

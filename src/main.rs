@@ -494,6 +494,10 @@ struct Exit(u8);
 struct StrictContacts;
 
 impl gamenav::sim::Observer for StrictContacts {
+    fn wants_estimates(&self) -> bool {
+        false
+    }
+
     fn on_frame(&mut self, world: &world::World, f: &gamenav::sim::Frame) -> anyhow::Result<()> {
         use gamenav::physics::ContactPairId;
         let Some(e) = f.contacts.events.first() else {

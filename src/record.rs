@@ -775,6 +775,11 @@ fn log_goal(
 }
 
 impl Observer for Recorder {
+    /// Only the game-internals layer draws the estimates.
+    fn wants_estimates(&self) -> bool {
+        self.internals.is_some()
+    }
+
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         let rec = &self.rec;
         rec.set_time_sequence("step", f.step as i64);

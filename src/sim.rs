@@ -46,6 +46,13 @@ pub struct Frame<'a> {
 pub trait Observer: Send {
     /// Called once per frame, in order.
     fn on_frame(&mut self, world: &World, frame: &Frame) -> anyhow::Result<()>;
+
+    /// Whether this observer reads the games' estimated neighbour strategies
+    /// (`GameDiagnostics::estimates`). When no observer of a run does, the games do not
+    /// collect them (one allocation per robot and step saved); the default says it does.
+    fn wants_estimates(&self) -> bool {
+        true
+    }
 }
 
 /// Set by a signal handler (Ctrl-C, SIGTERM): runs stop cleanly at the next control step.
@@ -499,6 +506,8 @@ impl Simulation {
         max_steps: u64,
         observers: &mut [&mut dyn Observer],
     ) -> anyhow::Result<()> {
+        let estimates = observers.iter().any(|o| o.wants_estimates());
+        self.controller.keep_estimates(estimates);
         if self.wants_helper()
             && let Ok(mut crew) = Crew::new()
         {

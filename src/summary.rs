@@ -87,6 +87,10 @@ impl Summary {
 }
 
 impl Observer for Summary {
+    fn wants_estimates(&self) -> bool {
+        false
+    }
+
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         self.nav.observe(world, f);
         if f.step == 0 {

@@ -60,6 +60,7 @@ fn lone_robot_without_cohesion_or_obstacle_terms_heads_straight_to_the_goal() {
         params,
         control_period: 0.1,
         max_speed: 1.0,
+        keep_estimates: true,
     };
     for goal in [v2(10.0, 0.0), v2(-3.0, 7.0), v2(0.05, -0.02)] {
         let obs = Observation {
@@ -231,6 +232,7 @@ fn degenerate_games_stay_finite() {
         params: GameParams::default(),
         control_period: 0.1,
         max_speed: 1.0,
+        keep_estimates: true,
     };
     let cases = [
         // Coincident robots.

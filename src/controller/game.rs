@@ -116,11 +116,13 @@ pub struct GameController {
     pub control_period: f64,
     /// Speed limit of the velocity target, m/s.
     pub max_speed: f64,
+    /// Whether the decisions carry the estimated neighbour strategies.
+    pub keep_estimates: bool,
 }
 
 impl Controller for GameController {
     fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
-        let (strategy, diagnostics) = solve(&self.params, obs, false);
+        let (strategy, diagnostics) = solve_keeping(&self.params, obs, false, self.keep_estimates);
         let velocity =
             super::velocity_towards(obs.position, strategy, self.control_period, self.max_speed);
         Decision {
@@ -128,6 +130,10 @@ impl Controller for GameController {
             velocity,
             diagnostics,
         }
+    }
+
+    fn keep_estimates(&mut self, keep: bool) {
+        self.keep_estimates = keep;
     }
 }
 
@@ -846,6 +852,17 @@ fn circle_intersections(c1: Vec2, r1: f64, c2: Vec2, r2: f64) -> impl Iterator<I
 /// Runs Algorithm 1 for the robot whose observation is `obs`: returns its strategy x_i and
 /// the game's diagnostics. With `trace`, the Nash residual after every iteration is kept.
 pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, GameDiagnostics) {
+    solve_keeping(params, obs, trace, true)
+}
+
+/// [`solve`], the estimated neighbour strategies kept in the diagnostics only with
+/// `estimates`.
+fn solve_keeping(
+    params: &GameParams,
+    obs: &Observation,
+    trace: bool,
+    estimates: bool,
+) -> (Vec2, GameDiagnostics) {
     let game = Game::new(params, obs);
     let n = game.p.len();
     let (mut x, mut next, mut scratch) = SOLVE.with(|s| s.take());
@@ -916,7 +933,9 @@ pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, Game
     );
     diag.cost_terms = game.cost_terms_with(0, x[0], &targets);
     scratch.targets = targets;
-    diag.estimates = x[1..].to_vec();
+    if estimates {
+        diag.estimates = x[1..].to_vec();
+    }
     let own = x[0];
     SOLVE.with(|s| s.set((x, next, scratch)));
     (own, diag)

@@ -71,7 +71,8 @@ pub struct GameDiagnostics {
     /// Nash residual after each iteration (only when tracing was asked for).
     pub residual_trace: Vec<f64>,
     /// The neighbours' estimated strategies at the end of the game, in the order of the
-    /// observation's neighbours (empty for methods without a game).
+    /// observation's neighbours (empty for methods without a game, and when no observer of
+    /// the run reads them: see [`Controller::keep_estimates`]).
     pub estimates: Vec<Vec2>,
     /// Goal, cohesion and obstacle terms of the robot's own cost at its chosen strategy
     /// (zero for methods without a game).
@@ -94,6 +95,11 @@ pub trait Controller: Send + Sync {
     /// Decides one robot's velocity target from its observation. `rng` is this robot's own
     /// stream for this step (used by randomised methods only).
     fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision;
+
+    /// Whether the decisions carry the game's estimated neighbour strategies (see
+    /// [`GameDiagnostics::estimates`]; on unless a run's observers all say they do not
+    /// read them). Methods without a game ignore it.
+    fn keep_estimates(&mut self, _keep: bool) {}
 }
 
 /// The methods a world file or the command line can name.
@@ -154,6 +160,7 @@ impl Method {
                 params,
                 control_period,
                 max_speed,
+                keep_estimates: true,
             })
         };
         match self {

@@ -242,6 +242,10 @@ struct RunObserver {
 }
 
 impl Observer for RunObserver {
+    fn wants_estimates(&self) -> bool {
+        false
+    }
+
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         for e in &f.contacts.events {
             let (kind, a, b) = match e.pair {
@@ -294,6 +298,10 @@ impl RunObserverHandle {
 }
 
 impl Observer for RunObserverHandle {
+    fn wants_estimates(&self) -> bool {
+        false
+    }
+
     fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         self.record.observe(world, f, self.ideal);
         Ok(())
