@@ -20,6 +20,10 @@ struct FrameHash {
 }
 
 impl Observer for FrameHash {
+    fn wants_estimates(&self) -> bool {
+        false
+    }
+
     fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
         self.frames += 1;
         self.h.write_u64(f.step);
@@ -337,4 +341,70 @@ World(
             );
         }
     }
+}
+
+/// Counts the games with neighbours and those whose estimated neighbour strategies were
+/// kept; says whether it reads them.
+struct Estimates {
+    wants: bool,
+    kept: usize,
+    decisions: usize,
+}
+
+impl Observer for Estimates {
+    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+        for d in f.decisions {
+            let g = &d.diagnostics;
+            if g.players > 1 {
+                self.decisions += 1;
+                if !g.estimates.is_empty() {
+                    assert_eq!(g.estimates.len() + 1, g.players as usize);
+                    self.kept += 1;
+                }
+            } else {
+                assert!(g.estimates.is_empty());
+            }
+        }
+        Ok(())
+    }
+
+    fn wants_estimates(&self) -> bool {
+        self.wants
+    }
+}
+
+/// The games keep their estimates when an observer of the run reads them, and only then; the
+/// trajectory is the same either way.
+#[test]
+fn estimates_are_kept_only_for_observers_that_read_them() {
+    let world = common::load_to_limit(&common::root().join("worlds/obstacle_field.ron"));
+    let mut hashes = Vec::new();
+    for wants in [[true, false], [false, false], [false, true]] {
+        let mut sim = gamenav::sim::Simulation::new(world.clone());
+        let (mut a, mut b) = (
+            Estimates {
+                wants: wants[0],
+                kept: 0,
+                decisions: 0,
+            },
+            Estimates {
+                wants: wants[1],
+                kept: 0,
+                decisions: 0,
+            },
+        );
+        let mut hash = FrameHash::default();
+        sim.run(30, &mut [&mut a, &mut b, &mut hash])
+            .expect("the run");
+        let any = wants.contains(&true);
+        assert!(a.decisions > 0);
+        if any {
+            assert_eq!(a.kept, a.decisions);
+        } else {
+            assert_eq!(a.kept, 0);
+        }
+        assert_eq!((a.kept, a.decisions), (b.kept, b.decisions));
+        hashes.push((hash.frames, hash.h.finish()));
+    }
+    assert!(hashes.windows(2).all(|w| w[0] == w[1]), "{hashes:?}");
 }
