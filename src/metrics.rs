@@ -557,7 +557,7 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -
 
 /// Team size from which the sparse solver's preconditioner is the aggregation multigrid
 /// V-cycle of L + sigma I (see [`crate::amg`]) instead of the diagonal (Jacobi). Cold, the
-/// multigrid one needs 4 to 12 times fewer iterations from 300 robots up
+/// multigrid one needs 4 to 17 times fewer iterations from 300 robots up
 /// (`cargo test --release --lib lambda2_preconditioners -- --nocapture`). Only frames whose
 /// graph changed are solved: in the 1,000-robot bench swarm over 60 simulated s, 304 of 600
 /// frames, warm-started, in 108 iterations each with Jacobi and 20 with multigrid (the run
