@@ -19,12 +19,11 @@ impl Observer for Grab {
     fn on_frame(&mut self, w: &World, f: &Frame) -> anyhow::Result<()> {
         if f.step == self.at {
             for i in 0..f.positions.len() {
-                self.observations.push(gamenav::sensing::observe_among(
+                self.observations.push(gamenav::sensing::observe(
                     f.positions,
                     f.velocities,
                     f.neighbours.of(i),
                     &w.obstacles,
-                    None,
                     i,
                     f.goal,
                     w.goal.per_robot(),

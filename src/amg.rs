@@ -32,7 +32,7 @@ struct Csr {
     vals: Vec<f64>,
     diag: Vec<f64>,
     /// The finest level, L + sigma I with unit weights, as padded rows (see [`Ell`]).
-    ell: Option<(Ell, f64)>,
+    ell: Option<(std::rc::Rc<Ell>, f64)>,
 }
 
 /// A graph Laplacian's neighbour lists padded to one width: row i lists its neighbours,
@@ -151,8 +151,14 @@ pub struct Amg {
 
 impl Amg {
     /// The hierarchy of L + sigma I, L the Laplacian of the graph with the neighbour lists
-    /// `of(i)` (symmetric, unit weights), sigma > 0.
-    pub fn new<'a>(n: usize, of: impl Fn(usize) -> &'a [u32], sigma: f64) -> Option<Self> {
+    /// `of(i)` (symmetric, unit weights), sigma > 0; `ell` the same lists as padded rows
+    /// (the finest level's products go through them, shared with the caller's).
+    pub fn new<'a>(
+        n: usize,
+        of: impl Fn(usize) -> &'a [u32],
+        sigma: f64,
+        ell: std::rc::Rc<Ell>,
+    ) -> Option<Self> {
         let mut a = Csr::default();
         a.start.push(0);
         for i in 0..n {
@@ -162,7 +168,7 @@ impl Amg {
             a.start.push(a.cols.len());
             a.diag.push(row.len() as f64 + sigma);
         }
-        a.ell = Some((Ell::new(n, &of), sigma));
+        a.ell = Some((ell, sigma));
         let mut levels = Vec::new();
         while a.len() > COARSEST {
             let (aggregate, count) = aggregate(&a);
@@ -413,7 +419,13 @@ mod tests {
             })
             .collect();
         let sigma = 1e-3;
-        let mut amg = Amg::new(n, |i| &lists[i], sigma).expect("SPD");
+        let mut amg = Amg::new(
+            n,
+            |i| &lists[i],
+            sigma,
+            std::rc::Rc::new(Ell::new(n, |i| &lists[i])),
+        )
+        .expect("SPD");
         assert!(amg.levels.len() >= 2, "{} levels", amg.levels.len());
         let a = |x: &[f64]| -> Vec<f64> {
             (0..n)
@@ -473,7 +485,13 @@ mod tests {
     #[test]
     fn small_graphs_are_solved_directly() {
         let lists = path(50);
-        let mut amg = Amg::new(50, |i| &lists[i], 0.5).expect("SPD");
+        let mut amg = Amg::new(
+            50,
+            |i| &lists[i],
+            0.5,
+            std::rc::Rc::new(Ell::new(50, |i| &lists[i])),
+        )
+        .expect("SPD");
         assert!(amg.levels.is_empty());
         let b: Vec<f64> = (0..50).map(|i| i as f64).collect();
         let mut x = vec![0.0; 50];

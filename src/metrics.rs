@@ -395,6 +395,12 @@ impl Neighbours {
     }
 }
 
+/// The sum of eight lane sums, pairwise (the order every eight-lane sum here uses).
+#[inline(always)]
+fn lane_sum(a: &[f64; 8]) -> f64 {
+    ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]))
+}
+
 /// A fused pass over vectors of length `n` with K sums: `body(j, len, acc)` handles entries
 /// j..j + len (adding entry j + k's terms to acc[s][k]), eight at a time and then the rest;
 /// returns the K sums. Eight lanes, as in [`dot`]: the additions overlap and, the length of
@@ -412,7 +418,7 @@ fn fused<const K: usize>(
         j += 8;
     }
     body(whole, n - whole, &mut acc);
-    acc.map(|a| ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7])))
+    acc.map(|a| lane_sum(&a))
 }
 
 /// Several dot products in one pass over the vectors, each exactly [`dot`]'s.
@@ -434,7 +440,7 @@ fn dots<const K: usize>(pairs: [(&[f64], &[f64]); K]) -> [f64; K] {
         let (a, b) = pairs[j];
         let acc = &acc[j];
         let tail: f64 = a[whole..].iter().zip(&b[whole..]).map(|(x, y)| x * y).sum();
-        ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+        lane_sum(acc) + tail
     })
 }
 
@@ -450,7 +456,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         }
     }
     let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    lane_sum(&acc) + tail
 }
 
 /// Removes the mean (the component along the constant vector).
@@ -612,7 +618,7 @@ fn lobpcg_lambda2_with(
         &inv_degree[..n],
     );
     // L as padded rows: every product below goes through it.
-    let ell = crate::amg::Ell::new(n, |i| graph.of(i));
+    let ell = std::rc::Rc::new(crate::amg::Ell::new(n, |i| graph.of(i)));
     let apply = |x: &[f64], y: &mut [f64]| ell.apply(0.0, x, y);
     apply(x, lx);
     let mut theta = dot(x, lx);
@@ -621,7 +627,7 @@ fn lobpcg_lambda2_with(
     // approximated well, yet positive.
     let mut amg = if multigrid {
         let sigma = (0.1 * theta).max(1e-9);
-        crate::amg::Amg::new(n, |i| graph.of(i), sigma)
+        crate::amg::Amg::new(n, |i| graph.of(i), sigma, ell.clone())
     } else {
         None
     };

@@ -285,7 +285,8 @@ pub fn observe(
     robot_goals: Option<&[Vec2]>,
     sensing_distance: f64,
 ) -> Observation {
-    observe_among(
+    let mut obs = Observation::default();
+    observe_into(
         positions,
         velocities,
         neighbours,
@@ -295,40 +296,13 @@ pub fn observe(
         goal,
         robot_goals,
         sensing_distance,
-    )
-}
-
-/// [`observe`], with the obstacles looked up in `index` (when given) instead of all checked:
-/// the same observation.
-#[allow(clippy::too_many_arguments)]
-pub fn observe_among(
-    positions: &[Vec2],
-    velocities: &[Vec2],
-    neighbours: &[u32],
-    obstacles: &[Shape],
-    index: Option<&ObstacleIndex>,
-    i: usize,
-    goal: Vec2,
-    robot_goals: Option<&[Vec2]>,
-    sensing_distance: f64,
-) -> Observation {
-    let mut obs = Observation::default();
-    observe_into(
-        positions,
-        velocities,
-        neighbours,
-        obstacles,
-        index,
-        i,
-        goal,
-        robot_goals,
-        sensing_distance,
         &mut obs,
     );
     obs
 }
 
-/// [`observe_among`] into `obs`, reusing its allocations (a step senses once per robot).
+/// [`observe`] into `obs`, reusing its allocations (a step senses once per robot), with the
+/// obstacles looked up in `index` (when given) instead of all checked: the same observation.
 #[allow(clippy::too_many_arguments)]
 pub fn observe_into(
     positions: &[Vec2],
@@ -482,7 +456,8 @@ mod tests {
                     None,
                     range,
                 );
-                let looked_up = observe_among(
+                let mut looked_up = Observation::default();
+                observe_into(
                     &positions,
                     &velocities,
                     &[],
@@ -492,6 +467,7 @@ mod tests {
                     Vec2::zeros(),
                     None,
                     range,
+                    &mut looked_up,
                 );
                 assert_eq!(
                     all.obstacles, looked_up.obstacles,
