@@ -5,9 +5,9 @@
 //! and the fastest round of each, in nanoseconds per decision. Under `cargo test` (no
 //! `--bench` argument) it makes one short round of each, as a check that it still runs.
 
-use gamenav::controller::Observation;
-use gamenav::sim::{Frame, Observer};
-use gamenav::world::World;
+use gamenav::controller::game::GameDiagnostics;
+use gamenav::controller::{Detail, Method, Observation};
+use gamenav::sim::{Flow, Frame, Observer, RunInfo, Simulation};
 
 /// Every robot's observation at one frame.
 struct Grab {
@@ -16,7 +16,8 @@ struct Grab {
 }
 
 impl Observer for Grab {
-    fn on_frame(&mut self, w: &World, f: &Frame) -> anyhow::Result<()> {
+    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+        let w = run.world;
         if f.step == self.at {
             for i in 0..f.positions.len() {
                 self.observations.push(gamenav::sensing::observe(
@@ -27,11 +28,11 @@ impl Observer for Grab {
                     i,
                     f.goal,
                     w.goal.per_robot(),
-                    w.game.sensing_distance,
+                    w.sensor.range,
                 ));
             }
         }
-        Ok(())
+        Ok(Flow::Continue)
     }
 }
 
@@ -47,24 +48,29 @@ fn main() {
         at: 30,
         observations: Vec::new(),
     };
-    let mut sim = gamenav::sim::Simulation::new(w.clone());
-    sim.run(grab.at, &mut [&mut grab]).expect("the run");
-    let mut controller =
-        gamenav::controller::Method::Game.controller(&w.game, w.control_period, w.team.max_speed);
+    Simulation::builder(w.clone())
+        .steps(grab.at)
+        .observer(&mut grab)
+        .run()
+        .expect("the run");
+    let controllers = [
+        Method::Game.controller(&w, Detail::Internals),
+        Method::Game.controller(&w, Detail::Summary),
+    ];
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
     // Rounds alternate between decisions that keep the estimated neighbour strategies (as
     // for a recording of the game's internals) and decisions without them (headless runs).
     let mut times = [Vec::new(), Vec::new()];
     for round in 0..2 * rounds {
         let keep = round % 2 == 0;
-        controller.keep_estimates(keep);
+        let controller = &controllers[usize::from(!keep)];
         let start = std::time::Instant::now();
         for _ in 0..per_round {
             for o in &grab.observations {
                 let d = controller.decide(o, &mut rng);
                 assert!(gamenav::geom::finite(d.velocity), "non-finite velocity");
                 assert_eq!(
-                    d.diagnostics.estimates.len(),
+                    d.diagnostics::<GameDiagnostics>().unwrap().estimates.len(),
                     if keep { o.neighbours.len() } else { 0 }
                 );
                 std::hint::black_box(d);

@@ -11,9 +11,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::controller::Method;
+use crate::controller::game::GameDiagnostics;
 use crate::geom::Vec2;
 use crate::physics::Physics;
-use crate::sim::{Observer, Simulation};
+use crate::sim::{Flow, Observer, RunEnd, RunInfo, Simulation};
 use crate::world::{self, World};
 
 /// Spacing of the swarm's grid: the paper worlds' R.
@@ -168,29 +169,40 @@ pub fn peak_memory() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-/// Counts game and eigensolver iterations of a full run.
+/// Counts game and eigensolver iterations of a full run, and times it from its start to its
+/// end (the simulation's construction not included; observed last, so a recording's final
+/// flush is).
 #[derive(Default)]
 struct Counter {
     iterations: u64,
     decisions: u64,
     eigensolver: u64,
     frames: u64,
+    started: Option<Instant>,
+    wall: f64,
 }
 
 impl Observer for Counter {
-    fn wants_estimates(&self) -> bool {
-        false
+    fn on_start(&mut self, _: &RunInfo) -> anyhow::Result<()> {
+        self.started = Some(Instant::now());
+        Ok(())
     }
 
-    fn on_frame(&mut self, _: &World, f: &crate::sim::Frame) -> anyhow::Result<()> {
+    fn on_frame(&mut self, _: &RunInfo, f: &crate::sim::Frame) -> anyhow::Result<Flow> {
         self.frames += 1;
         self.eigensolver += f.eigensolver_iterations as u64;
         self.decisions += f.decisions.len() as u64;
         self.iterations += f
             .decisions
             .iter()
-            .map(|d| d.diagnostics.iterations as u64)
+            .filter_map(|d| d.diagnostics::<GameDiagnostics>())
+            .map(|g| g.iterations as u64)
             .sum::<u64>();
+        Ok(Flow::Continue)
+    }
+
+    fn on_finish(&mut self, _: &RunInfo, _: &RunEnd) -> anyhow::Result<()> {
+        self.wall = self.started.map_or(0.0, |t| t.elapsed().as_secs_f64());
         Ok(())
     }
 }
@@ -238,21 +250,17 @@ fn full(
         Some(path) => Some(crate::record::Recorder::create(path, world, &options)?),
         None => None,
     };
-    let mut sim = Simulation::with(world.clone(), method, 0.0);
     let mut counter = Counter::default();
     let mut summary = crate::summary::Summary::default();
-    let start = Instant::now();
-    {
-        let mut observers: Vec<&mut dyn Observer> = vec![&mut summary, &mut counter];
-        if let Some(r) = recorder.as_mut() {
-            observers.push(r);
-        }
-        sim.run(steps, &mut observers)?;
+    let mut run = Simulation::builder(world.clone())
+        .method(method)
+        .steps(steps)
+        .observer(&mut summary);
+    if let Some(r) = recorder.as_mut() {
+        run = run.observer(r);
     }
-    if let Some(r) = recorder {
-        r.finish()?;
-    }
-    Ok((start.elapsed().as_secs_f64(), counter))
+    run.observer(&mut counter).run()?.ok()?;
+    Ok((counter.wall, counter))
 }
 
 /// Benchmarks `robots` (each size in turn) for `seconds` simulated seconds with `method`,
@@ -374,7 +382,7 @@ mod tests {
         for n in [100, 1000] {
             let w = swarm_world(n).unwrap();
             assert_eq!(w.robot_count(), n);
-            let lists = crate::sensing::neighbour_lists(&w.team.start, w.game.sensing_distance);
+            let lists = crate::sensing::neighbour_lists(&w.team.start, w.sensor.range);
             let mean = lists.iter().map(|l| l.len()).sum::<usize>() as f64 / n as f64;
             // Edge robots have fewer; inner ones eight, now and then one more or less.
             assert!((6.0..=8.5).contains(&mean), "{n} robots: mean {mean}");

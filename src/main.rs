@@ -7,6 +7,8 @@ use clap::{Parser, Subcommand};
 
 use gamenav::controller::Method;
 use gamenav::eval::{self, Config, Plan, Shard};
+use gamenav::sim::{Flow, Frame, Observer, RunInfo, Simulation, Stop, StopToken};
+use gamenav::summary::Summary;
 use gamenav::world::{self, WorldError};
 
 /// A bad command-line value found after parsing (exit code 2).
@@ -262,7 +264,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let configs = if paper {
                 eval::paper_configs()
                     .into_iter()
-                    .filter(|c| c.method != Method::Orca)
+                    .filter(|c| c.builtin() != Some(Method::Orca))
                     .collect()
             } else if methods.is_empty() && noise.is_empty() {
                 eval::paper_configs()
@@ -275,7 +277,11 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 let noise = if noise.is_empty() { vec![0.0] } else { noise };
                 methods
                     .iter()
-                    .flat_map(|&method| noise.iter().map(move |&noise| Config { method, noise }))
+                    .flat_map(|&method| {
+                        noise
+                            .iter()
+                            .map(move |&noise| Config::method(method, noise))
+                    })
                     .collect()
             };
             let jobs = jobs
@@ -389,7 +395,13 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     let w = world::parse_with_seed(&text, &world, seed)?;
                     let method = method.unwrap_or(w.method);
                     let spec = gamenav::record::RunSpec::new(
-                        &world, &text, seed, instance, method, noise, steps,
+                        &world,
+                        &text,
+                        seed,
+                        instance,
+                        method.name(),
+                        noise,
+                        steps,
                     );
                     (spec, w, None)
                 }
@@ -437,33 +449,45 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             };
             let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
             options.internals = (options.internals || internals) && !no_internals;
+            let detail = if recording.is_some() && options.internals {
+                gamenav::controller::Detail::Internals
+            } else {
+                gamenav::controller::Detail::Summary
+            };
             options.spec = Some(spec);
-            let _ = ctrlc::set_handler(|| {
-                gamenav::sim::INTERRUPT.store(true, std::sync::atomic::Ordering::Relaxed);
-            });
+            let mut recorder = match &recording {
+                Some(path) => Some(gamenav::record::Recorder::create(path, &w, &options)?),
+                None => None,
+            };
+            let stop = StopToken::new();
+            let on_signal = stop.clone();
+            let _ = ctrlc::set_handler(move || on_signal.stop());
+            let mut summary = Summary::default();
             // The runs.csv row is built only when asked for.
-            let mut row = csv
-                .is_some()
-                .then(|| eval::RunObserverHandle::new(&w, method, noise));
+            let mut row = csv.is_some().then(eval::RowObserver::new);
             let mut strict_check = StrictContacts;
-            let mut observers: Vec<&mut dyn gamenav::sim::Observer> = Vec::new();
+            let controller = method.controller(&w, detail);
+            let mut run = Simulation::builder(w)
+                .controller(controller)
+                .noise(noise)
+                .stop_token(stop)
+                .observer(&mut summary);
+            if let Some(r) = recorder.as_mut() {
+                run = run.observer(r);
+            }
             if let Some(r) = row.as_mut() {
-                observers.push(r);
+                run = run.observer(r);
             }
             if strict {
-                observers.push(&mut strict_check);
+                run = run.observer(&mut strict_check);
             }
-            let summary = gamenav::run_recorded(
-                w,
-                method,
-                noise,
-                steps,
-                recording.as_deref().map(|p| (p, options)),
-                &mut observers,
-            )?;
+            if let Some(n) = steps {
+                run = run.steps(n);
+            }
+            let outcome = run.run()?.ok()?;
             println!("{summary}");
             if let (Some(path), Some(row)) = (csv, row) {
-                let text = format!("{}\n{}\n", eval::table::HEADER, row.finish().to_csv());
+                let text = format!("{}\n{}\n", eval::table::HEADER, row.record().to_csv());
                 std::fs::write(&path, text)
                     .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
             }
@@ -476,9 +500,15 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     path.display()
                 );
             }
-            if let Some((reason, code)) = &summary.stopped {
-                eprintln!("gamenav: {reason}");
-                return Err(Exit(*code).into());
+            if outcome.end.is_early() {
+                eprintln!(
+                    "gamenav: {}",
+                    summary
+                        .stopped
+                        .as_ref()
+                        .map_or_else(|| outcome.end.to_string(), |s| s.0.clone())
+                );
+                return Err(Exit(outcome.end.exit_code()).into());
             }
             Ok(())
         }
@@ -493,25 +523,13 @@ struct Exit(u8);
 /// `--strict`: stops the run at the first contact.
 struct StrictContacts;
 
-impl gamenav::sim::Observer for StrictContacts {
-    fn wants_estimates(&self) -> bool {
-        false
-    }
-
-    fn on_frame(&mut self, world: &world::World, f: &gamenav::sim::Frame) -> anyhow::Result<()> {
-        use gamenav::physics::ContactPairId;
+impl Observer for StrictContacts {
+    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         let Some(e) = f.contacts.events.first() else {
-            return Ok(());
+            return Ok(Flow::Continue);
         };
-        let at = match e.pair {
-            ContactPairId::Robots(i, j) => {
-                (f.positions[i as usize] + f.positions[j as usize]) / 2.0
-            }
-            ContactPairId::RobotObstacle(i, k) => {
-                world.obstacles[k as usize].nearest_boundary_point(f.positions[i as usize])
-            }
-        };
-        Err(gamenav::sim::StopRun {
+        let at = gamenav::physics::contact_point(e.pair, f.positions, &run.world.obstacles);
+        Ok(Flow::Stop(Stop {
             reason: format!(
                 "--strict: step {} ({:.1} s): {} came into contact at ({:.3}, {:.3}), penetration {:.4} m, normal speed {:.3} m/s",
                 f.step,
@@ -523,7 +541,6 @@ impl gamenav::sim::Observer for StrictContacts {
                 e.normal_speed
             ),
             exit_code: 3,
-        }
-        .into())
+        }))
     }
 }

@@ -33,6 +33,18 @@ pub fn describe_pair(p: ContactPairId) -> String {
     }
 }
 
+/// Where the contact of `pair` is, at `positions`: between two robots, the midpoint of
+/// their centres; between a robot and an obstacle, the obstacle's boundary point nearest
+/// the robot.
+pub fn contact_point(pair: ContactPairId, positions: &[Vec2], obstacles: &[Shape]) -> Vec2 {
+    match pair {
+        ContactPairId::Robots(i, j) => (positions[i as usize] + positions[j as usize]) / 2.0,
+        ContactPairId::RobotObstacle(i, k) => {
+            obstacles[k as usize].nearest_boundary_point(positions[i as usize])
+        }
+    }
+}
+
 /// A contact that began: which pair, how deep they overlapped and how fast they met.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactEvent {
@@ -184,10 +196,10 @@ impl Physics {
         }
     }
 
-    /// Corrupts robot `robot`'s velocity with NaN, bypassing every guard: only for tests of
-    /// the quarantine path.
-    #[doc(hidden)]
-    pub fn corrupt_velocity_for_tests(&mut self, robot: usize) {
+    /// Corrupts robot `robot`'s velocity with NaN, bypassing every guard (the quarantine
+    /// path's test).
+    #[cfg(test)]
+    fn corrupt_velocity(&mut self, robot: usize) {
         self.world.bodies[self.robots[robot]].set_linvel(Vector::new(f32::NAN, 0.0), true);
     }
 
@@ -295,5 +307,31 @@ impl Physics {
             now.insert(id, (penetration, normal_speed));
         }
         now
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_body_rapier_quarantines_is_an_error_naming_the_robot() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/worlds/obstacle_field.ron");
+        let w = crate::world::load(path.as_ref()).unwrap();
+        let mut physics = Physics::new(&w);
+        assert!(physics.step_control().is_ok());
+        physics.corrupt_velocity(3);
+        let err = physics
+            .step_control()
+            .expect_err("a NaN body must not pass silently");
+        assert_eq!(err.robot, 3);
+        assert!(err.to_string().contains("robot 3"), "{err}");
+        // The other robots stay finite.
+        assert!(
+            physics
+                .positions()
+                .iter()
+                .all(|p| p.x.is_finite() && p.y.is_finite())
+        );
     }
 }

@@ -204,21 +204,45 @@ pub struct Neighbours {
     list: Vec<u32>,
 }
 
-/// Team size from which the neighbour lists are built in parallel.
-const PARALLEL_NEIGHBOURS_FROM: usize = 2048;
+/// A way to run independent chunks of work: one after another, or shared between threads;
+/// the results in chunk order. The simulation's schedules implement it; [`InOrder`] runs
+/// everything on the calling thread.
+pub trait Split {
+    /// `rows` over chunks covering `0..n` in order, their results in the same order.
+    fn rows(
+        &mut self,
+        n: usize,
+        rows: &(dyn Fn(std::ops::Range<usize>) -> NeighbourRows + Sync),
+    ) -> Vec<NeighbourRows>;
+}
+
+/// [`Split`] on the calling thread, in one chunk.
+pub struct InOrder;
+
+impl Split for InOrder {
+    fn rows(
+        &mut self,
+        n: usize,
+        rows: &(dyn Fn(std::ops::Range<usize>) -> NeighbourRows + Sync),
+    ) -> Vec<NeighbourRows> {
+        vec![rows(0..n)]
+    }
+}
+
+/// The neighbour lists of a run of consecutive robots (a part of [`Neighbours`]).
+pub struct NeighbourRows {
+    list: Vec<u32>,
+    lengths: Vec<usize>,
+}
 
 impl Neighbours {
-    /// The neighbours of every robot within `range`, through a [`Grid`].
+    /// The neighbours of every robot within `range`, through a [`Grid`], on this thread.
     pub fn new(positions: &[Vec2], range: f64) -> Self {
-        Self::build(positions, range, None)
+        Self::build(positions, range, &mut InOrder)
     }
 
-    /// [`Neighbours::new`], the robots' rows shared with the crew's helper.
-    pub fn new_shared(positions: &[Vec2], range: f64, crew: &mut crate::crew::Crew) -> Self {
-        Self::build(positions, range, Some(crew))
-    }
-
-    fn build(positions: &[Vec2], range: f64, crew: Option<&mut crate::crew::Crew>) -> Self {
+    /// [`Neighbours::new`], the robots' rows computed in the chunks `split` runs.
+    pub fn build(positions: &[Vec2], range: f64, split: &mut impl Split) -> Self {
         let grid = Grid::new(positions, range);
         let n = positions.len();
         let rows = |range_of_robots: std::ops::Range<usize>| {
@@ -230,24 +254,13 @@ impl Neighbours {
                 list.extend_from_slice(&scratch);
                 lengths.push(scratch.len());
             }
-            (list, lengths)
+            NeighbourRows { list, lengths }
         };
-        let parts: Vec<(Vec<u32>, Vec<usize>)> = if let Some(crew) = crew {
-            crew.map_chunks(n, n.div_ceil(8).max(16), rows)
-        } else if n >= PARALLEL_NEIGHBOURS_FROM {
-            use rayon::prelude::*;
-            let chunk = n.div_ceil(rayon::current_num_threads() * 4).max(256);
-            (0..n.div_ceil(chunk))
-                .into_par_iter()
-                .map(|c| rows(c * chunk..((c + 1) * chunk).min(n)))
-                .collect()
-        } else {
-            vec![rows(0..n)]
-        };
+        let parts = split.rows(n, &rows);
         let mut start = Vec::with_capacity(n + 1);
         start.push(0);
-        let mut list = Vec::with_capacity(parts.iter().map(|p| p.0.len()).sum());
-        for (l, lengths) in parts {
+        let mut list = Vec::with_capacity(parts.iter().map(|p| p.list.len()).sum());
+        for NeighbourRows { list: l, lengths } in parts {
             for len in lengths {
                 start.push(start.last().copied().unwrap_or(0) + len);
             }
@@ -346,6 +359,33 @@ pub fn observe_into(
             }
         }
         None => obstacles.iter().for_each(sense),
+    }
+}
+
+/// Perturbs every sensed position of `obs` by Gaussian noise whose standard deviation, per
+/// axis, is `noise` times the sensed distance; each sensed obstacle's shape moves with its
+/// point; each sensed neighbour velocity gets Gaussian noise of `noise` times its speed per
+/// axis (drawn after the positions, so the positions' draws do not depend on it).
+pub fn add_noise(obs: &mut Observation, noise: f64, rng: &mut impl rand::Rng) {
+    use rand_distr::{Distribution, StandardNormal};
+    let p = obs.position;
+    let mut gaussian = |sd: f64| {
+        let dx: f64 = StandardNormal.sample(rng);
+        let dy: f64 = StandardNormal.sample(rng);
+        Vec2::new(dx, dy) * sd
+    };
+    for q in obs.neighbours.iter_mut() {
+        *q += gaussian(noise * (*q - p).norm());
+    }
+    for (k, q) in obs.obstacles.iter_mut().enumerate() {
+        let e = gaussian(noise * (*q - p).norm());
+        *q += e;
+        if let Some(s) = obs.obstacle_shapes.get_mut(k) {
+            *s = s.translated(e);
+        }
+    }
+    for v in obs.neighbour_velocities.iter_mut() {
+        *v += gaussian(noise * v.norm());
     }
 }
 

@@ -1,16 +1,57 @@
-//! The run summary: an observer that folds every frame into totals and means.
+//! One fold of a run ([`RunStats`]), shared by the printed [`Summary`] and `runs.csv`'s
+//! row ([`crate::eval::RunRecord`]); the [`Summary`] observer around it.
 
 use std::fmt;
 
-use crate::controller::Fallback;
+use crate::controller::game::{Fallback, GameDiagnostics};
 use crate::metrics::Metrics;
-use crate::sim::{Frame, Observer};
-use crate::world::World;
+use crate::sim::{Flow, Frame, Observer, RunEnd, RunInfo};
+
+/// FNV-1a, 64 bits, fed in pieces: the one hash of world texts and trajectories.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fnv1a(pub u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    /// Feeds `bytes`.
+    pub fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    /// Feeds a frame's positions and velocities, bit for bit (the trajectory hash).
+    pub fn write_frame(
+        &mut self,
+        positions: &[crate::geom::Vec2],
+        velocities: &[crate::geom::Vec2],
+    ) {
+        for v in positions.iter().chain(velocities) {
+            for x in [v.x, v.y] {
+                self.write(&x.to_bits().to_le_bytes());
+            }
+        }
+    }
+
+    /// The hash of `bytes` alone.
+    pub fn of(bytes: &[u8]) -> u64 {
+        let mut h = Self::default();
+        h.write(bytes);
+        h.0
+    }
+}
 
 /// Running means of the metrics over the frames after the initial one.
 #[derive(Clone, Debug, Default)]
 pub struct MetricMeans {
     pub cohesion: f64,
+    /// Mean |cohesion - R|.
+    pub abs_cohesion_error: f64,
     pub connectivity: f64,
     pub nearest_obstacle_mean: f64,
     pub nearest_obstacle_min: f64,
@@ -18,64 +59,24 @@ pub struct MetricMeans {
     pub mean_speed: f64,
 }
 
-/// Totals of a run.
+/// Totals of the games played (from decisions that report [`GameDiagnostics`]: the game's
+/// and the baselines' one-player games).
 #[derive(Clone, Debug, Default)]
-pub struct Summary {
-    pub world: String,
-    /// "method, noise, instance" of the run.
-    pub run: String,
-    pub robots: usize,
-    /// Control steps taken.
-    pub steps: u64,
-    /// Simulated time, s.
-    pub sim_time: f64,
-    /// Wall time, s (filled in by the caller).
-    pub wall_time: f64,
-    /// First step at which the goal was reached.
-    pub reached_step: Option<u64>,
-    pub initial: Metrics,
-    pub last: Metrics,
-    pub means: MetricMeans,
-    /// Sum over steps of the robot-robot pairs in contact in that step.
-    pub robot_robot_contact_steps: u64,
-    /// Sum over steps of the robot-obstacle pairs in contact in that step.
-    pub robot_obstacle_contact_steps: u64,
-    /// Contacts that began.
-    pub contacts_started: u64,
-    /// Deepest penetration seen, m.
-    pub deepest_penetration: f64,
+pub struct GameTotals {
     /// Games played (robots x steps).
     pub games: u64,
     pub iterations_total: u64,
     pub iterations_max: u32,
-    pub games_converged: u64,
+    pub converged: u64,
     pub stability_failures: u64,
     pub max_nash_residual: f64,
     /// Games whose gradient step was infeasible (ring fallback or escape).
-    pub constrained_games: u64,
+    pub constrained: u64,
     /// Games in which no candidate was feasible.
     pub escapes: u64,
-    /// Largest robot speed seen, m/s.
-    pub max_speed_seen: f64,
-    /// Set when the run ended early and cleanly: the reason and the exit code to use.
-    pub stopped: Option<(String, u8)>,
-    /// The first contact that began: step, pair, penetration (m), normal speed (m/s).
-    pub first_contact: Option<(u64, crate::physics::ContactPairId, f64, f64)>,
-    /// The standard navigation metrics.
-    pub nav: crate::navigation::NavStats,
-    /// The world's step limit.
-    pub max_steps: u64,
-    /// FNV-1a 64 over the bits of every frame's positions and velocities: equal for
-    /// bit-identical trajectories.
-    pub trajectory_hash: u64,
 }
 
-impl Summary {
-    /// Whether the run ran to its step limit without reaching the goal.
-    pub fn timeout(&self) -> bool {
-        self.reached_step.is_none() && self.steps >= self.max_steps && self.stopped.is_none()
-    }
-
+impl GameTotals {
     /// Mean Algorithm 1 iterations per game.
     pub fn iterations_mean(&self) -> f64 {
         if self.games == 0 {
@@ -84,76 +85,192 @@ impl Summary {
             self.iterations_total as f64 / self.games as f64
         }
     }
+
+    fn add(&mut self, g: &GameDiagnostics) {
+        self.games += 1;
+        self.iterations_total += g.iterations as u64;
+        self.iterations_max = self.iterations_max.max(g.iterations);
+        self.converged += g.converged as u64;
+        self.stability_failures += (!g.stable) as u64;
+        self.max_nash_residual = self.max_nash_residual.max(g.nash_residual);
+        self.constrained += (g.fallback != Fallback::None) as u64;
+        self.escapes += (g.fallback == Fallback::Escape) as u64;
+    }
 }
 
-impl Observer for Summary {
-    fn wants_estimates(&self) -> bool {
-        false
-    }
+/// Contact totals of a run.
+#[derive(Clone, Debug, Default)]
+pub struct ContactTotals {
+    /// Sum over steps of the robot-robot pairs in contact in that step.
+    pub robot_robot_pair_steps: u64,
+    /// Sum over steps of the robot-obstacle pairs in contact in that step.
+    pub robot_obstacle_pair_steps: u64,
+    /// Contacts that began.
+    pub started: u64,
+    /// Of those, between two robots.
+    pub started_robot_robot: u64,
+    /// Deepest penetration seen, m.
+    pub deepest_penetration: f64,
+    /// The first contact that began: step, pair, penetration (m), normal speed (m/s).
+    pub first: Option<(u64, crate::physics::ContactPairId, f64, f64)>,
+}
 
-    fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+/// Everything a run's outputs are computed from, folded in frame by frame.
+#[derive(Clone, Debug, Default)]
+pub struct RunStats {
+    /// Frames after the initial one.
+    pub frames: u64,
+    /// Control steps taken.
+    pub steps: u64,
+    /// Simulated time, s.
+    pub sim_time: f64,
+    /// First step at which the goal was reached.
+    pub reached_step: Option<u64>,
+    pub initial: Metrics,
+    pub last: Metrics,
+    pub means: MetricMeans,
+    /// Smallest robot-obstacle surface distance over every frame, the initial one too, m.
+    pub min_nearest_obstacle: f64,
+    pub contacts: ContactTotals,
+    /// Totals of the games, when the method reports them.
+    pub games: Option<GameTotals>,
+    /// Largest robot speed seen, m/s.
+    pub max_speed_seen: f64,
+    /// The standard navigation metrics.
+    pub nav: crate::navigation::NavStats,
+    /// FNV-1a 64 over the bits of every frame's positions and velocities: equal for
+    /// bit-identical trajectories.
+    pub trajectory_hash: u64,
+    hash: Fnv1a,
+}
+
+impl RunStats {
+    /// Folds one frame in (frame 0 first).
+    pub fn observe(&mut self, run: &RunInfo, f: &Frame) {
+        let world = run.world;
         self.nav.observe(world, f);
         if f.step == 0 {
-            self.trajectory_hash = 0xcbf2_9ce4_8422_2325;
+            self.hash = Fnv1a::default();
+            self.min_nearest_obstacle = f64::INFINITY;
         }
-        for v in f.positions.iter().chain(f.velocities) {
-            for x in [v.x, v.y] {
-                for b in x.to_bits().to_le_bytes() {
-                    self.trajectory_hash =
-                        (self.trajectory_hash ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-                }
-            }
-        }
+        self.hash.write_frame(f.positions, f.velocities);
+        self.trajectory_hash = self.hash.0;
+        let m = &f.metrics;
+        self.last = *m;
+        self.min_nearest_obstacle = self.min_nearest_obstacle.min(m.nearest_obstacle_min);
         if f.step == 0 {
-            self.max_steps = world.max_steps;
-            self.world = world.name.clone();
-            self.robots = f.positions.len();
-            self.initial = f.metrics;
-            self.last = f.metrics;
-            return Ok(());
+            self.initial = *m;
+            return;
         }
         self.steps = f.step;
         self.sim_time = f.time;
-        let m = &f.metrics;
         if m.reached && self.reached_step.is_none() {
             self.reached_step = Some(f.step);
         }
-        let k = f.step as f64;
+        self.frames += 1;
+        let k = self.frames as f64;
         let upd = |mean: &mut f64, x: f64| *mean += (x - *mean) / k;
-        upd(&mut self.means.cohesion, m.cohesion);
-        upd(&mut self.means.connectivity, m.connectivity);
+        let a = &mut self.means;
+        upd(&mut a.cohesion, m.cohesion);
         upd(
-            &mut self.means.nearest_obstacle_mean,
-            m.nearest_obstacle_mean,
+            &mut a.abs_cohesion_error,
+            (m.cohesion - world.game.ideal_distance).abs(),
         );
-        upd(&mut self.means.nearest_obstacle_min, m.nearest_obstacle_min);
-        upd(&mut self.means.distance_to_goal, m.distance_to_goal);
-        upd(&mut self.means.mean_speed, m.mean_speed);
-        self.last = *m;
+        upd(&mut a.connectivity, m.connectivity);
+        upd(&mut a.nearest_obstacle_mean, m.nearest_obstacle_mean);
+        upd(&mut a.nearest_obstacle_min, m.nearest_obstacle_min);
+        upd(&mut a.distance_to_goal, m.distance_to_goal);
+        upd(&mut a.mean_speed, m.mean_speed);
         let c = f.contacts;
-        self.robot_robot_contact_steps += c.robot_robot as u64;
-        self.robot_obstacle_contact_steps += c.robot_obstacle as u64;
-        self.contacts_started += c.started as u64;
-        self.deepest_penetration = self.deepest_penetration.max(c.deepest_penetration);
-        if self.first_contact.is_none()
+        let t = &mut self.contacts;
+        t.robot_robot_pair_steps += c.robot_robot as u64;
+        t.robot_obstacle_pair_steps += c.robot_obstacle as u64;
+        t.started += c.started as u64;
+        t.started_robot_robot += c.started_robot_robot as u64;
+        t.deepest_penetration = t.deepest_penetration.max(c.deepest_penetration);
+        if t.first.is_none()
             && let Some(e) = c.events.first()
         {
-            self.first_contact = Some((f.step, e.pair, e.penetration, e.normal_speed));
+            t.first = Some((f.step, e.pair, e.penetration, e.normal_speed));
         }
         for d in f.decisions {
-            let g = &d.diagnostics;
-            self.games += 1;
-            self.iterations_total += g.iterations as u64;
-            self.iterations_max = self.iterations_max.max(g.iterations);
-            self.games_converged += g.converged as u64;
-            self.stability_failures += (!g.stable) as u64;
-            self.max_nash_residual = self.max_nash_residual.max(g.nash_residual);
-            self.constrained_games += (g.fallback != Fallback::None) as u64;
-            self.escapes += (g.fallback == Fallback::Escape) as u64;
+            if let Some(g) = d.diagnostics::<GameDiagnostics>() {
+                self.games.get_or_insert_with(Default::default).add(g);
+            }
         }
         for v in f.velocities {
             self.max_speed_seen = self.max_speed_seen.max(v.norm());
         }
+    }
+}
+
+/// The run summary `gamenav run` prints: an observer around [`RunStats`].
+#[derive(Clone, Debug, Default)]
+pub struct Summary {
+    pub world: String,
+    /// "method, noise, instance" of the run.
+    pub run: String,
+    pub robots: usize,
+    /// Wall time, s (from the run's start to its end).
+    pub wall_time: f64,
+    /// The world's step limit.
+    pub max_steps: u64,
+    /// The fold of the run's frames.
+    pub stats: RunStats,
+    /// Set when the run ended early and cleanly: the reason and the exit code to use.
+    pub stopped: Option<(String, u8)>,
+    started: Option<std::time::Instant>,
+}
+
+impl Summary {
+    /// Whether the run ran to its step limit without reaching the goal.
+    pub fn timeout(&self) -> bool {
+        self.stats.reached_step.is_none()
+            && self.stats.steps >= self.max_steps
+            && self.stopped.is_none()
+    }
+
+    /// The trajectory hash (see [`RunStats::trajectory_hash`]).
+    pub fn trajectory_hash(&self) -> u64 {
+        self.stats.trajectory_hash
+    }
+}
+
+impl Observer for Summary {
+    fn on_start(&mut self, run: &RunInfo) -> anyhow::Result<()> {
+        self.started = Some(std::time::Instant::now());
+        self.world = run.world.name.clone();
+        self.robots = run.world.robot_count();
+        self.max_steps = run.max_steps;
+        self.run = format!(
+            "method {}, sensor noise {}, {}",
+            run.controller,
+            run.noise,
+            run.world
+                .instance
+                .map_or("the world file as written".to_owned(), |k| format!(
+                    "instance {k}"
+                ))
+        );
+        Ok(())
+    }
+
+    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+        self.stats.observe(run, f);
+        Ok(Flow::Continue)
+    }
+
+    fn on_finish(&mut self, _run: &RunInfo, end: &RunEnd) -> anyhow::Result<()> {
+        self.wall_time = self.started.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let reason = match end {
+            RunEnd::Interrupted => Some(format!(
+                "interrupted by a signal after step {}",
+                self.stats.steps
+            )),
+            RunEnd::Stopped(s) => Some(s.reason.clone()),
+            _ => None,
+        };
+        self.stopped = reason.map(|r| (r, end.exit_code()));
         Ok(())
     }
 }
@@ -176,11 +293,11 @@ impl fmt::Display for Summary {
         writeln!(
             f,
             "steps            {} ({:.1} s simulated, {:.2} s wall, {:.1}x real time)",
-            self.steps,
-            self.sim_time,
+            self.stats.steps,
+            self.stats.sim_time,
             self.wall_time,
             if self.wall_time > 0.0 {
-                self.sim_time / self.wall_time
+                self.stats.sim_time / self.wall_time
             } else {
                 0.0
             }
@@ -188,12 +305,12 @@ impl fmt::Display for Summary {
         if let Some((reason, _)) = &self.stopped {
             writeln!(f, "stopped          {reason}")?;
         }
-        match self.reached_step {
+        match self.stats.reached_step {
             Some(s) => writeln!(f, "goal             reached at step {s}")?,
             None if self.timeout() => writeln!(f, "goal             not reached (timeout)")?,
             None => writeln!(f, "goal             not reached")?,
         }
-        let nav = &self.nav;
+        let nav = &self.stats.nav;
         writeln!(
             f,
             "navigation       {}/{} robots arrived, makespan {}, mean time to goal {}, path-length ratio {:.3}, min separation (m) {}",
@@ -220,8 +337,9 @@ impl fmt::Display for Summary {
             )?,
             None => writeln!(f, "deadlock         none")?,
         }
-        let m = &self.last;
-        let a = &self.means;
+        let st = &self.stats;
+        let m = &st.last;
+        let a = &st.means;
         writeln!(f, "metric                        final        mean")?;
         writeln!(
             f,
@@ -253,41 +371,42 @@ impl fmt::Display for Summary {
         writeln!(
             f,
             "  mean speed (m/s)      {:>12.3} {:>11.3}   (fastest robot seen: {:.3})",
-            m.mean_speed, a.mean_speed, self.max_speed_seen
+            m.mean_speed, a.mean_speed, st.max_speed_seen
         )?;
+        let c = &st.contacts;
         writeln!(
             f,
             "contacts         robot-robot {} pair-steps, robot-obstacle {} pair-steps, {} started, deepest penetration {:.4} m",
-            self.robot_robot_contact_steps,
-            self.robot_obstacle_contact_steps,
-            self.contacts_started,
-            self.deepest_penetration
+            c.robot_robot_pair_steps, c.robot_obstacle_pair_steps, c.started, c.deepest_penetration
         )?;
-        if let Some((step, pair, depth, speed)) = &self.first_contact {
+        if let Some((step, pair, depth, speed)) = &c.first {
             writeln!(
                 f,
                 "first contact    step {step}: {}, penetration {depth:.4} m, normal speed {speed:.3} m/s",
                 crate::physics::describe_pair(*pair)
             )?;
         }
-        writeln!(
-            f,
-            "games            {} played, iterations mean {:.2} max {}, converged {:.1}%, max Nash residual {:.3}",
-            self.games,
-            self.iterations_mean(),
-            self.iterations_max,
-            if self.games > 0 {
-                100.0 * self.games_converged as f64 / self.games as f64
-            } else {
-                0.0
-            },
-            self.max_nash_residual
-        )?;
-        writeln!(
-            f,
-            "                 stability condition failed in {} games; gradient step infeasible in {} ({} without any feasible strategy)",
-            self.stability_failures, self.constrained_games, self.escapes
-        )?;
-        write!(f, "trajectory hash  {:016x}", self.trajectory_hash)
+        // Only what the method reports: ORCA plays no game.
+        if let Some(g) = &st.games {
+            writeln!(
+                f,
+                "games            {} played, iterations mean {:.2} max {}, converged {:.1}%, max Nash residual {:.3}",
+                g.games,
+                g.iterations_mean(),
+                g.iterations_max,
+                if g.games > 0 {
+                    100.0 * g.converged as f64 / g.games as f64
+                } else {
+                    0.0
+                },
+                g.max_nash_residual
+            )?;
+            writeln!(
+                f,
+                "                 stability condition failed in {} games; gradient step infeasible in {} ({} without any feasible strategy)",
+                g.stability_failures, g.constrained, g.escapes
+            )?;
+        }
+        write!(f, "trajectory hash  {:016x}", st.trajectory_hash)
     }
 }

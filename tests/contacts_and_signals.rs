@@ -4,6 +4,8 @@
 
 mod common;
 
+use common::run_world;
+
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -62,10 +64,10 @@ fn a_world_built_to_collide_registers_contacts() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("head_on.ron"), HEAD_ON).unwrap();
     let world = gamenav::world::load(&dir.path().join("head_on.ron")).unwrap();
-    let s = gamenav::run_world(world, None, None, &mut []).unwrap();
-    assert!(s.contacts_started >= 1, "no contact registered:\n{s}");
-    assert!(s.robot_robot_contact_steps >= 1);
-    let (step, pair, depth, speed) = s.first_contact.expect("first contact recorded");
+    let s = run_world(world, None, &mut []).unwrap();
+    assert!(s.stats.contacts.started >= 1, "no contact registered:\n{s}");
+    assert!(s.stats.contacts.robot_robot_pair_steps >= 1);
+    let (step, pair, depth, speed) = s.stats.contacts.first.expect("first contact recorded");
     assert_eq!(pair, gamenav::physics::ContactPairId::Robots(0, 1));
     // They start 4 m apart (3.5 m of gap) at up to 1 m/s each: not before step 17.
     assert!(step >= 17, "contact at step {step}");
@@ -74,8 +76,8 @@ fn a_world_built_to_collide_registers_contacts() {
     let apart = HEAD_ON.replace("tau: 0.1", "tau: 0.6");
     let path = dir.path().join("apart.ron");
     std::fs::write(&path, apart).unwrap();
-    let s = gamenav::run_world(gamenav::world::load(&path).unwrap(), None, None, &mut []).unwrap();
-    assert_eq!(s.contacts_started, 0, "{s}");
+    let s = run_world(gamenav::world::load(&path).unwrap(), None, &mut []).unwrap();
+    assert_eq!(s.stats.contacts.started, 0, "{s}");
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The game controller without physics: gradient, equilibria, constraints, degenerate input.
 
-use gamenav::controller::game::{self, GameController, GameParams};
-use gamenav::controller::{Controller, Fallback, Observation};
+use gamenav::controller::game::{self, Fallback, GameController, GameDiagnostics, GameParams};
+use gamenav::controller::{Controller, Observation};
 use gamenav::geom::{Vec2, v2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -56,12 +56,7 @@ fn lone_robot_without_cohesion_or_obstacle_terms_heads_straight_to_the_goal() {
         beta3: 0.0,
         ..GameParams::default()
     };
-    let c = GameController {
-        params,
-        control_period: 0.1,
-        max_speed: 1.0,
-        keep_estimates: true,
-    };
+    let c = GameController::new(params, 0.1, 1.0);
     for goal in [v2(10.0, 0.0), v2(-3.0, 7.0), v2(0.05, -0.02)] {
         let obs = Observation {
             position: v2(0.0, 0.0),
@@ -82,7 +77,7 @@ fn lone_robot_without_cohesion_or_obstacle_terms_heads_straight_to_the_goal() {
             "speed {} vs {expected}",
             v.norm()
         );
-        assert!(d.diagnostics.converged);
+        assert!(d.diagnostics::<GameDiagnostics>().unwrap().converged);
     }
 }
 
@@ -228,12 +223,7 @@ fn escape_moves_away_from_a_robot_already_too_close() {
 
 #[test]
 fn degenerate_games_stay_finite() {
-    let c = GameController {
-        params: GameParams::default(),
-        control_period: 0.1,
-        max_speed: 1.0,
-        keep_estimates: true,
-    };
+    let c = GameController::new(GameParams::default(), 0.1, 1.0);
     let cases = [
         // Coincident robots.
         Observation {
@@ -272,8 +262,12 @@ fn degenerate_games_stay_finite() {
             d.velocity.x.is_finite() && d.velocity.y.is_finite(),
             "{obs:?}: {d:?}"
         );
-        assert!(d.strategy.x.is_finite() && d.strategy.y.is_finite());
-        assert!(d.diagnostics.nash_residual.is_finite());
+        let x = d.strategy.expect("the game chooses a strategy");
+        assert!(x.x.is_finite() && x.y.is_finite());
+        let g = d
+            .diagnostics::<GameDiagnostics>()
+            .expect("the game's diagnostics");
+        assert!(g.nash_residual.is_finite());
         assert!(d.velocity.norm() <= 1.0 + 1e-12);
     }
 }
@@ -364,7 +358,7 @@ fn orca_goes_around_an_obstacle_and_hears_the_noise() {
     };
     let clean = orca.decide(&obs, &mut rng).velocity;
     let mut noisy_obs = obs.clone();
-    gamenav::sim::add_sensor_noise(&mut noisy_obs, 0.1, &mut ChaCha8Rng::seed_from_u64(4));
+    gamenav::sensing::add_noise(&mut noisy_obs, 0.1, &mut ChaCha8Rng::seed_from_u64(4));
     assert_ne!(noisy_obs.neighbour_velocities, obs.neighbour_velocities);
     let noisy = orca.decide(&noisy_obs, &mut rng).velocity;
     assert!((noisy - clean).norm() > 1e-6, "noise changed nothing");

@@ -94,8 +94,18 @@ fn instance_is_identical_across_methods_and_differs_between_instances() {
     let starts: Vec<_> = Method::ALL
         .iter()
         .map(|&m| {
-            let sim = Simulation::with(world.instance(4).unwrap(), m, 0.1);
-            (sim.frame().positions.to_vec(), sim.frame().goal)
+            let mut first = common::Capture::at(0);
+            Simulation::builder(world.instance(4).unwrap())
+                .method(m)
+                .noise(0.1)
+                .steps(0)
+                .observer(&mut first)
+                .run()
+                .unwrap();
+            (
+                first.positions.unwrap(),
+                first.metrics[0].1.distance_to_goal,
+            )
         })
         .collect();
     assert!(starts.windows(2).all(|w| w[0] == w[1]));
@@ -428,7 +438,7 @@ fn summary_agrees_with_a_recomputation_from_runs_csv() {
 #[test]
 fn greedy_first_move_points_at_the_goal() {
     let params = GameParams::default();
-    let c = Method::Greedy.controller(&params, 0.1, 1.0);
+    let c = Method::Greedy.controller_for(&params, 0.1, 1.0, gamenav::controller::Detail::Summary);
     let obs = Observation {
         position: v2(1.0, 2.0),
         neighbours: vec![v2(-1.0, 2.0), v2(1.0, 0.0)],
@@ -450,7 +460,7 @@ fn greedy_first_move_points_at_the_goal() {
 #[test]
 fn random_moves_are_not_all_alike() {
     let params = GameParams::default();
-    let c = Method::Random.controller(&params, 0.1, 1.0);
+    let c = Method::Random.controller_for(&params, 0.1, 1.0, gamenav::controller::Detail::Summary);
     let obs = Observation {
         position: v2(0.0, 0.0),
         goal: v2(10.0, 0.0),
@@ -481,32 +491,37 @@ fn no_cohesion_ignores_the_neighbours_spacing() {
         ..Default::default()
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let no = Method::GameNoCohesion.controller(&params, 0.1, 1.0);
-    let full = Method::Game.controller(&params, 0.1, 1.0);
+    let no = Method::GameNoCohesion.controller_for(
+        &params,
+        0.1,
+        1.0,
+        gamenav::controller::Detail::Summary,
+    );
+    let full = Method::Game.controller_for(&params, 0.1, 1.0, gamenav::controller::Detail::Summary);
     // Neighbours at 1 m or 3 m, clear of the constraints either way.
     let (a, b) = (
         no.decide(&obs(1.0), &mut rng),
         no.decide(&obs(3.0), &mut rng),
     );
     assert!(
-        (a.strategy - b.strategy).norm() < 1e-12,
+        (a.strategy.unwrap() - b.strategy.unwrap()).norm() < 1e-12,
         "{:?} vs {:?}",
-        a.strategy,
-        b.strategy
+        a.strategy.unwrap(),
+        b.strategy.unwrap()
     );
     let (c, d) = (
         full.decide(&obs(1.0), &mut rng),
         full.decide(&obs(3.0), &mut rng),
     );
     assert!(
-        (c.strategy - d.strategy).norm() > 1e-3,
+        (c.strategy.unwrap() - d.strategy.unwrap()).norm() > 1e-3,
         "the full game should care"
     );
 }
 
 #[test]
 fn sensor_noise_is_reproducible_and_scales_with_distance() {
-    use gamenav::sim::add_sensor_noise;
+    use gamenav::sensing::add_noise as add_sensor_noise;
     let base = Observation {
         position: v2(0.0, 0.0),
         neighbours: vec![v2(0.5, 0.0), v2(3.0, 0.0)],

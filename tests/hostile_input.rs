@@ -104,7 +104,9 @@ fn random_mutations_never_panic() {
         "0.0000000001",
     ];
     let mut accepted = 0;
-    for path in common::world_files() {
+    let files = common::world_files();
+    let total = 700 * files.len();
+    for path in files {
         let text = std::fs::read_to_string(&path).unwrap();
         for _ in 0..700 {
             let mut t = text.clone();
@@ -137,7 +139,11 @@ fn random_mutations_never_panic() {
         }
     }
     // Some mutations (inside comments, say) leave a valid world; most must not.
-    assert!(accepted < 2100, "{accepted} of 2100 mutated files accepted");
+    eprintln!("{accepted} of {total} mutated files accepted");
+    assert!(
+        accepted * 2 < total,
+        "{accepted} of {total} mutated files accepted"
+    );
 }
 
 #[test]

@@ -32,7 +32,7 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
     // so calling the recorder) behind the loop.
     let field = gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap();
     let swarm = gamenav::bench::swarm_world(64).unwrap();
-    assert!(swarm.robot_count() >= gamenav::sim::HELPER_FROM);
+    assert!(swarm.robot_count() >= gamenav::sim::schedule::HELPER_FROM);
     for world in [field, swarm] {
         check_recording(&tools, world);
     }
@@ -43,8 +43,8 @@ fn check_recording(tools: &common::RerunTools, world: gamenav::world::World) {
     let rrd = dir.path().join("run.rrd");
     let step = 37;
     let mut cap = Capture::at(step);
-    let s = gamenav::run_world(world, Some(80), Some(&rrd), &mut [&mut cap]).unwrap();
-    assert_eq!(s.steps, 80);
+    let s = record_world(world, Some(80), &rrd, &mut [&mut cap]).unwrap();
+    assert_eq!(s.stats.steps, 80);
     assert!(rrd.exists());
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert_eq!(left.len(), 1, "temporary file left beside the recording");
@@ -234,7 +234,10 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
     let text = tools.python(PROPERTIES_AND_COSTS, [&rrd]);
     let spec = text.lines().find_map(|l| l.strip_prefix("SPEC ")).unwrap();
     let world_text = std::fs::read_to_string(&world).unwrap();
-    let hash = format!("{:016x}", gamenav::record::fnv1a(world_text.as_bytes()));
+    let hash = format!(
+        "{:016x}",
+        gamenav::summary::Fnv1a::of(world_text.as_bytes())
+    );
     for want in [
         "instance: Some(4)".to_owned(),
         "method: \"game\"".to_owned(),
@@ -276,7 +279,7 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
     // A recording without the properties is refused cleanly.
     let bare = dir.path().join("bare.rrd");
     let w = gamenav::world::load(&world).unwrap();
-    gamenav::run_world(w, Some(3), Some(&bare), &mut []).unwrap();
+    record_world(w, Some(3), &bare, &mut []).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_gamenav"))
         .args(["run", "--reproduce", bare.to_str().unwrap()])
         .output()

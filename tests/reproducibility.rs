@@ -6,8 +6,9 @@ mod common;
 use std::hash::Hasher;
 use std::path::Path;
 
-use gamenav::controller::Method;
-use gamenav::sim::{Frame, Observer};
+use common::{run_method, run_world};
+use gamenav::controller::{Detail, Method};
+use gamenav::sim::{Flow, Frame, Observer, RunEnd, RunInfo, Schedule, Simulation, Stop, StopToken};
 use gamenav::world::World;
 
 /// Hashes every frame's positions, velocities and velocity targets, bit for bit, and with
@@ -20,11 +21,7 @@ struct FrameHash {
 }
 
 impl Observer for FrameHash {
-    fn wants_estimates(&self) -> bool {
-        false
-    }
-
-    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+    fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         self.frames += 1;
         self.h.write_u64(f.step);
         for (p, v) in f.positions.iter().zip(f.velocities) {
@@ -52,13 +49,13 @@ impl Observer for FrameHash {
             self.h.write_u32(f.contacts.started);
             self.h.write_u32(f.contacts.robot_robot);
         }
-        Ok(())
+        Ok(Flow::Continue)
     }
 }
 
 fn run_hash(world: &World, method: Method, noise: f64) -> (u64, u64) {
     let mut h = FrameHash::default();
-    gamenav::run_method(world.clone(), method, noise, None, None, &mut [&mut h]).unwrap();
+    run_method(world.clone(), method, noise, None, &mut [&mut h]).unwrap();
     (h.h.finish(), h.frames)
 }
 
@@ -108,10 +105,10 @@ fn a_goal_inside_an_obstacle_runs_without_nan() {
             .any(|m| m.contains("inside an obstacle"))
     );
     let mut inv = common::Invariants::default();
-    let s = gamenav::run_world(w, None, None, &mut [&mut inv]).unwrap();
-    assert_eq!(s.reached_step, None);
+    let s = run_world(w, None, &mut [&mut inv]).unwrap();
+    assert_eq!(s.stats.reached_step, None);
     assert_eq!(inv.frames, 201);
-    assert!(s.last.distance_to_goal.is_finite());
+    assert!(s.stats.last.distance_to_goal.is_finite());
 }
 
 #[test]
@@ -136,37 +133,107 @@ World(
 "#;
     let w = gamenav::world::parse(text, Path::new("tight.ron")).unwrap();
     let mut inv = common::Invariants::default();
-    let s = gamenav::run_world(w, None, None, &mut [&mut inv]).unwrap();
+    let s = run_world(w, None, &mut [&mut inv]).unwrap();
     assert_eq!(inv.frames, 151);
     // They start within tau of each other: the robots back off rather than freeze.
-    assert!(s.escapes > 0);
-    assert!(s.last.cohesion > 0.6, "{s}");
+    assert!(s.stats.games.as_ref().unwrap().escapes > 0);
+    assert!(s.stats.last.cohesion > 0.6, "{s}");
 }
 
-#[test]
-fn a_body_rapier_quarantines_ends_the_run_with_an_error() {
-    let w = gamenav::world::load(&common::root().join("worlds/obstacle_field.ron")).unwrap();
-    let mut physics = gamenav::physics::Physics::new(&w);
-    assert!(physics.step_control().is_ok());
-    physics.corrupt_velocity_for_tests(3);
-    let err = physics
-        .step_control()
-        .expect_err("a NaN body must not pass silently");
-    assert_eq!(err.robot, 3);
-    assert!(err.to_string().contains("robot 3"), "{err}");
-    // The other robots stay finite.
-    assert!(
-        physics
-            .positions()
-            .iter()
-            .all(|p| p.x.is_finite() && p.y.is_finite())
+/// An 80-robot grid team (sensor noise makes some touch): to its step limit, or stopping at
+/// a goal it reaches.
+fn team80(goal_x: f64, stop: bool, steps: u64) -> World {
+    let text = format!(
+        r#"
+World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: {steps}, stop_at_goal: {stop}),
+    team: (
+        start: Grid(count: 80, columns: 10, spacing: 1.5, center: (0.0, 0.0)),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed(({goal_x}, 0.0)),
+    reach_threshold: 1.0,
+    obstacles: [Point(center: (8.0, 0.7), radius: 0.15), Square(center: (9.0, -3.0), side: 2.0)],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 3.5,
+    ),
+)
+"#
     );
+    gamenav::world::parse(&text, Path::new("team80.ron")).unwrap()
+}
+
+/// The hash of every frame of `w` run by `method` with `noise` on `schedule`.
+fn schedule_hash(w: &World, method: Method, noise: f64, schedule: Schedule) -> (u64, u64) {
+    let mut h = FrameHash {
+        with_metrics: true,
+        ..Default::default()
+    };
+    let outcome = Simulation::builder(w.clone())
+        .method(method)
+        .noise(noise)
+        .schedule(schedule)
+        .observer(&mut h)
+        .run()
+        .unwrap();
+    assert!(!outcome.end.is_failure(), "{schedule:?}: {}", outcome.end);
+    (h.h.finish(), h.frames)
+}
+
+/// The schedules' contract: every way of sharing a step between threads gives the same
+/// frames (positions, velocities, targets, metrics, contacts), bit for bit, for any number
+/// of rayon threads, to the step limit and to a goal.
+#[test]
+fn every_schedule_gives_the_same_frames() {
+    for (goal_x, stop, steps) in [(30.0, false, 40), (1.6, true, 100)] {
+        let w = team80(goal_x, stop, steps);
+        for (method, noise) in [
+            (Method::Game, 0.1),
+            (Method::Random, 0.0),
+            (Method::Orca, 0.0),
+        ] {
+            let reference = schedule_hash(&w, method, noise, Schedule::Serial);
+            for schedule in Schedule::ALL.into_iter().chain([Schedule::Auto]) {
+                assert_eq!(
+                    reference,
+                    schedule_hash(&w, method, noise, schedule),
+                    "goal at {goal_x}, {method}, {schedule:?}"
+                );
+            }
+            for threads in [1, 2, 4] {
+                let in_pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| {
+                        schedule_hash(
+                            &w,
+                            method,
+                            noise,
+                            Schedule::Pool {
+                                physics_beside: true,
+                            },
+                        )
+                    });
+                assert_eq!(reference, in_pool, "{method}, {threads} threads");
+            }
+            if !stop {
+                assert_eq!(reference.1, 41);
+            } else if method == Method::Game {
+                assert!(
+                    reference.1 < 101,
+                    "the team should reach the goal: {reference:?}"
+                );
+            }
+        }
+    }
 }
 
 #[test]
-fn parallel_games_give_the_same_frames_for_any_thread_count() {
-    // 520 robots: above the size from which a step's games are solved in parallel (and the
-    // physics runs alongside the frame).
+fn auto_schedule_on_a_large_team_matches_the_serial_reference() {
+    // 520 robots: [`Schedule::Auto`] solves the games in parallel and runs the physics
+    // beside the frame (in a pool), or shares them with the helper thread (outside one).
     let text = r#"
 World(
     simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 15, stop_at_goal: false),
@@ -184,177 +251,163 @@ World(
 )
 "#;
     let w = gamenav::world::parse(text, Path::new("team520.ron")).unwrap();
-    assert!(w.robot_count() >= gamenav::sim::PARALLEL_GAMES_FROM);
-    let in_pool = |threads: usize, method: Method, noise: f64| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| run_hash(&w, method, noise))
-    };
-    // Outside any pool, with the spinning helper thread forced on (the default for this
-    // team size outside a pool) and off.
-    let with_helper = |helper: bool, method: Method, noise: f64| {
-        let mut sim = gamenav::sim::Simulation::with(w.clone(), method, noise);
-        sim.set_helper(helper);
-        let mut h = FrameHash::default();
-        sim.run(w.max_steps, &mut [&mut h]).unwrap();
-        (h.h.finish(), h.frames)
-    };
+    assert!(w.robot_count() >= gamenav::sim::schedule::PHYSICS_BESIDE_FROM);
     for (method, noise) in [(Method::Game, 0.1), (Method::Random, 0.0)] {
-        let one = in_pool(1, method, noise);
-        assert_eq!(one, in_pool(2, method, noise), "{method}");
-        assert_eq!(one, in_pool(4, method, noise), "{method}");
-        assert_eq!(one, with_helper(true, method, noise), "{method}, helper");
-        assert_eq!(
-            one,
-            with_helper(false, method, noise),
-            "{method}, no helper"
-        );
-        assert_eq!(one.1, 16);
+        let serial = schedule_hash(&w, method, noise, Schedule::Serial);
+        assert_eq!(serial, schedule_hash(&w, method, noise, Schedule::Auto));
+        for threads in [2, 4] {
+            let pooled = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| schedule_hash(&w, method, noise, Schedule::Auto));
+            assert_eq!(serial, pooled, "{method}, {threads} threads");
+        }
+        assert_eq!(serial.1, 16);
     }
 }
 
-#[test]
-fn physics_alongside_the_frame_or_a_helper_thread_changes_no_frame() {
-    // 80 robots in a 10 x 8 grid with sensor noise (some touch); one world runs to its step
-    // limit, the other stops at a goal it reaches.
-    let world = |goal_x: f64, stop: bool, steps: u64| {
-        format!(
-            r#"
-World(
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: {steps}, stop_at_goal: {stop}),
-    team: (
-        start: Grid(count: 80, columns: 10, spacing: 1.5, center: (0.0, 0.0)),
-        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
-    ),
-    goal: Fixed(({goal_x}, 0.0)),
-    reach_threshold: 1.0,
-    obstacles: [Point(center: (8.0, 0.7), radius: 0.15), Square(center: (9.0, -3.0), side: 2.0)],
-    controller: (
-        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
-        sensing_distance: 3.5,
-    ),
-)
-"#
-        )
-    };
-    for (goal_x, stop, steps) in [(30.0, false, 40), (1.6, true, 100)] {
-        let w =
-            gamenav::world::parse(&world(goal_x, stop, steps), Path::new("team80.ron")).unwrap();
-        let run = |alongside: bool, helper: bool| {
-            let mut sim = gamenav::sim::Simulation::with(w.clone(), Method::Game, 0.1);
-            sim.set_physics_alongside(alongside);
-            sim.set_helper(helper);
-            let mut h = FrameHash {
-                with_metrics: true,
-                ..Default::default()
-            };
-            sim.run(w.max_steps, &mut [&mut h]).unwrap();
-            (h.h.finish(), h.frames)
-        };
-        // One thread; physics beside the frame on rayon's threads; the spinning helper
-        // thread sharing the games, with the physics after the frame or beside it.
-        let before = run(false, false);
-        for (alongside, helper) in [(true, false), (false, true), (true, true)] {
-            assert_eq!(
-                before,
-                run(alongside, helper),
-                "goal at {goal_x}, alongside {alongside}, helper {helper}"
-            );
-        }
-        if stop {
-            assert!(
-                before.1 < 101,
-                "the team should reach the goal: {} frames",
-                before.1
-            );
-        } else {
-            assert_eq!(before.1, 41);
-        }
-    }
-}
-
-/// Fails at one frame; counts the frames it was shown.
-struct FailAt {
+/// Fails (or asks to stop) at one frame; records the frames it was shown.
+struct EndAt {
     at: u64,
+    stop: bool,
     seen: Vec<u64>,
 }
 
-impl Observer for FailAt {
-    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+impl Observer for EndAt {
+    fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         self.seen.push(f.step);
         if f.step == self.at {
+            if self.stop {
+                return Ok(Flow::Stop(Stop {
+                    reason: format!("stop at step {}", f.step),
+                    exit_code: 3,
+                }));
+            }
             anyhow::bail!("observer gives up at step {}", f.step);
         }
-        Ok(())
+        Ok(Flow::Continue)
     }
 }
 
+/// An observer's error ends the run at that frame, on every schedule: the observers after
+/// it do not see that frame, nobody sees a later one, and the run says how it ended. A stop
+/// ends it cleanly at that frame, which every observer sees.
 #[test]
-fn an_observer_error_ends_the_run_at_that_frame_with_or_without_the_helper() {
-    let text = r#"
-World(
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 30),
-    team: (
-        start: Grid(count: 80, columns: 10, spacing: 1.5, center: (0.0, 0.0)),
-        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
-    ),
-    goal: Fixed((30.0, 0.0)),
-    reach_threshold: 1.0,
-    obstacles: [],
-    controller: (
-        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
-        sensing_distance: 3.5,
-    ),
-)
-"#;
-    let w = gamenav::world::parse(text, Path::new("team80.ron")).unwrap();
-    for helper in [false, true] {
-        for at in [0, 7, 30] {
-            let mut sim = gamenav::sim::Simulation::with(w.clone(), Method::Game, 0.0);
-            sim.set_helper(helper);
-            let mut fail = FailAt {
-                at,
-                seen: Vec::new(),
-            };
-            // A second observer after the failing one sees no frame the first failed on.
-            let mut h = FrameHash::default();
-            let err = sim
-                .run(w.max_steps, &mut [&mut fail, &mut h])
-                .expect_err("the observer's error ends the run");
-            assert!(
-                err.to_string().contains(&format!("gives up at step {at}")),
-                "helper {helper}: {err}"
-            );
-            assert_eq!(
-                fail.seen,
-                (0..=at).collect::<Vec<_>>(),
-                "helper {helper}: frames shown"
-            );
-            assert_eq!(h.frames, at, "helper {helper}");
-            // The simulation stopped at most one step past the frame that failed.
-            assert!(
-                (at..=at + 1).contains(&sim.frame().step),
-                "helper {helper}: at step {}",
-                sim.frame().step
-            );
+fn an_observer_ends_the_run_at_its_frame_on_every_schedule() {
+    let w = team80(30.0, false, 30);
+    for schedule in Schedule::ALL {
+        for stop in [false, true] {
+            for at in [0, 7, 30] {
+                let mut end = EndAt {
+                    at,
+                    stop,
+                    seen: Vec::new(),
+                };
+                let mut h = FrameHash::default();
+                let outcome = Simulation::builder(w.clone())
+                    .schedule(schedule)
+                    .observer(&mut end)
+                    .observer(&mut h)
+                    .run()
+                    .unwrap();
+                let what = format!("{schedule:?}, stop {stop}, at {at}");
+                assert_eq!(
+                    end.seen,
+                    (0..=at).collect::<Vec<_>>(),
+                    "{what}: frames shown"
+                );
+                assert_eq!(outcome.steps, at, "{what}");
+                match (&outcome.end, stop) {
+                    (RunEnd::Stopped(s), true) => {
+                        assert_eq!(s.reason, format!("stop at step {at}"));
+                        assert_eq!(outcome.end.exit_code(), 3);
+                        assert_eq!(h.frames, at + 1, "{what}");
+                    }
+                    (RunEnd::ObserverFailed(e), false) => {
+                        assert!(format!("{e:#}").contains(&format!("gives up at step {at}")));
+                        assert!(outcome.end.is_failure());
+                        assert_eq!(h.frames, at, "{what}");
+                    }
+                    (other, _) => panic!("{what}: ended with {other}"),
+                }
+            }
         }
+    }
+}
+
+/// A stop token ends the runs that hold it, and only those: a host program that handled
+/// one Ctrl-C runs its next simulations to their ends.
+#[test]
+fn a_stop_token_ends_only_its_own_runs() {
+    let w = team80(30.0, false, 40);
+    /// Stops the token at one frame.
+    struct Press(StopToken, u64);
+    impl Observer for Press {
+        fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+            if f.step == self.1 {
+                self.0.stop();
+            }
+            Ok(Flow::Continue)
+        }
+    }
+    for schedule in Schedule::ALL {
+        let token = StopToken::new();
+        let mut press = Press(token.clone(), 5);
+        let outcome = Simulation::builder(w.clone())
+            .schedule(schedule)
+            .stop_token(token.clone())
+            .observer(&mut press)
+            .run()
+            .unwrap();
+        assert!(
+            matches!(outcome.end, RunEnd::Interrupted),
+            "{schedule:?}: {}",
+            outcome.end
+        );
+        assert_eq!(outcome.end.exit_code(), 130);
+        // Seen at the next step's start; a frame shown beside the physics is seen a step
+        // later, one shown behind the loop on the helper up to two.
+        assert!(
+            (5..=7).contains(&outcome.steps),
+            "{schedule:?}: {}",
+            outcome.steps
+        );
+        // The next run, without that token, runs to its limit.
+        let next = Simulation::builder(w.clone())
+            .schedule(schedule)
+            .run()
+            .unwrap();
+        assert!(
+            matches!(next.end, RunEnd::StepLimit),
+            "{schedule:?}: {}",
+            next.end
+        );
+        assert_eq!(next.steps, 40);
+        // And one given the stopped token ends at once.
+        let stopped = Simulation::builder(w.clone())
+            .stop_token(token)
+            .run()
+            .unwrap();
+        assert!(matches!(stopped.end, RunEnd::Interrupted));
+        assert_eq!(stopped.steps, 0);
     }
 }
 
 /// Counts the games with neighbours and those whose estimated neighbour strategies were
-/// kept; says whether it reads them.
+/// kept.
+#[derive(Default)]
 struct Estimates {
-    wants: bool,
     kept: usize,
     decisions: usize,
 }
 
 impl Observer for Estimates {
-    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+    fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         for d in f.decisions {
-            let g = &d.diagnostics;
+            let g = d
+                .diagnostics::<gamenav::controller::game::GameDiagnostics>()
+                .expect("the game reports its diagnostics");
             if g.players > 1 {
                 self.decisions += 1;
                 if !g.estimates.is_empty() {
@@ -365,45 +418,34 @@ impl Observer for Estimates {
                 assert!(g.estimates.is_empty());
             }
         }
-        Ok(())
-    }
-
-    fn wants_estimates(&self) -> bool {
-        self.wants
+        Ok(Flow::Continue)
     }
 }
 
-/// The games keep their estimates when an observer of the run reads them, and only then; the
-/// trajectory is the same either way.
+/// The game keeps its estimates at [`Detail::Internals`] and only then; the trajectory is
+/// the same either way.
 #[test]
-fn estimates_are_kept_only_for_observers_that_read_them() {
+fn estimates_are_kept_only_at_the_internals_detail() {
     let world = common::load_to_limit(&common::root().join("worlds/obstacle_field.ron"));
     let mut hashes = Vec::new();
-    for wants in [[true, false], [false, false], [false, true]] {
-        let mut sim = gamenav::sim::Simulation::new(world.clone());
-        let (mut a, mut b) = (
-            Estimates {
-                wants: wants[0],
-                kept: 0,
-                decisions: 0,
-            },
-            Estimates {
-                wants: wants[1],
-                kept: 0,
-                decisions: 0,
-            },
-        );
+    for detail in [Detail::Internals, Detail::Summary] {
+        let mut e = Estimates::default();
         let mut hash = FrameHash::default();
-        sim.run(30, &mut [&mut a, &mut b, &mut hash])
-            .expect("the run");
-        let any = wants.contains(&true);
-        assert!(a.decisions > 0);
-        if any {
-            assert_eq!(a.kept, a.decisions);
+        Simulation::builder(world.clone())
+            .controller(Method::Game.controller(&world, detail))
+            .steps(30)
+            .observer(&mut e)
+            .observer(&mut hash)
+            .run()
+            .unwrap()
+            .ok()
+            .unwrap();
+        assert!(e.decisions > 0);
+        if detail == Detail::Internals {
+            assert_eq!(e.kept, e.decisions);
         } else {
-            assert_eq!(a.kept, 0);
+            assert_eq!(e.kept, 0);
         }
-        assert_eq!((a.kept, a.decisions), (b.kept, b.decisions));
         hashes.push((hash.frames, hash.h.finish()));
     }
     assert!(hashes.windows(2).all(|w| w[0] == w[1]), "{hashes:?}");

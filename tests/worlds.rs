@@ -23,17 +23,24 @@ fn every_world_runs_to_its_step_limit_with_invariants_held() {
             world.max_steps = world.max_steps.min(SWARM_STEPS);
         }
         let limit = world.max_steps;
+        let world_method = world.method;
         let mut inv = Invariants::default();
-        let summary = gamenav::run_world(world, None, None, &mut [&mut inv])
+        let summary = run_world(world, None, &mut [&mut inv])
             .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
-        assert_eq!(summary.steps, limit, "{}", path.display());
+        assert_eq!(summary.stats.steps, limit, "{}", path.display());
         assert_eq!(
             inv.frames,
             limit + 1,
             "{}: every frame observed",
             path.display()
         );
-        assert!(summary.games > 0);
+        if world_method.name().starts_with("game") {
+            assert!(
+                summary.stats.games.as_ref().is_some_and(|g| g.games > 0),
+                "{}",
+                path.display()
+            );
+        }
         eprintln!(
             "{}: max speed {:.3}, deepest overlap robot {:.4} obstacle {:.4}",
             path.display(),
@@ -51,15 +58,16 @@ fn paper_worlds_reach_their_goals() {
         let world = gamenav::world::load(&path).expect("loads");
         let limit = world.max_steps;
         let mut inv = Invariants::default();
-        let s = gamenav::run_world(world, None, None, &mut [&mut inv]).expect("runs");
+        let s = run_world(world, None, &mut [&mut inv]).expect("runs");
         let step = s
+            .stats
             .reached_step
             .unwrap_or_else(|| panic!("{name}: goal not reached in {limit} steps:\n{s}"));
         assert!(
-            s.last.reached && s.steps == step,
+            s.stats.last.reached && s.stats.steps == step,
             "{name}: stops at the goal"
         );
-        assert!(s.last.distance_to_goal < 1.0);
+        assert!(s.stats.last.distance_to_goal < 1.0);
         eprintln!("{name}: reached at step {step}\n{s}");
     }
 }
@@ -68,17 +76,15 @@ fn paper_worlds_reach_their_goals() {
 fn runs_are_deterministic() {
     let path = root().join("worlds/obstacle_field.ron");
     let (mut a, mut b) = (common::Capture::at(120), common::Capture::at(120));
-    gamenav::run_world(
+    run_world(
         gamenav::world::load(&path).unwrap(),
         Some(120),
-        None,
         &mut [&mut a],
     )
     .unwrap();
-    gamenav::run_world(
+    run_world(
         gamenav::world::load(&path).unwrap(),
         Some(120),
-        None,
         &mut [&mut b],
     )
     .unwrap();
@@ -93,17 +99,19 @@ fn orca_reaches_the_paper_worlds_goals_without_contact() {
         let path = root().join("worlds").join(format!("{name}.ron"));
         let world = gamenav::world::load(&path).expect("loads");
         let mut inv = Invariants::default();
-        let s = gamenav::run_method(
+        let s = run_method(
             world,
             gamenav::controller::Method::Orca,
             0.0,
             None,
-            None,
             &mut [&mut inv],
         )
         .expect("runs");
-        assert!(s.reached_step.is_some(), "{name}: goal not reached:\n{s}");
-        assert_eq!(s.contacts_started, 0, "{name}: contacts:\n{s}");
+        assert!(
+            s.stats.reached_step.is_some(),
+            "{name}: goal not reached:\n{s}"
+        );
+        assert_eq!(s.stats.contacts.started, 0, "{name}: contacts:\n{s}");
     }
 }
 
@@ -116,7 +124,7 @@ fn parse(text: &str) -> gamenav::world::World {
 }
 
 /// `circle` with 8 robots: with ORCA every robot reaches its own antipode, invariants held
-/// at every frame; the game's result is reported (it deadlocks: see the README).
+/// at every frame; the game's result is reported (it deadlocks: see docs/results.md).
 #[test]
 fn circle_of_eight_every_robot_arrives_with_orca() {
     let text = world_text("circle").replace("count: 16", "count: 8");
@@ -127,13 +135,15 @@ fn circle_of_eight_every_robot_arrives_with_orca() {
         let world = parse(&text);
         assert_eq!(world.robot_count(), 8);
         let mut inv = Invariants::default();
-        let s = gamenav::run_method(world, method, 0.0, None, None, &mut [&mut inv]).unwrap();
+        let s = run_method(world, method, 0.0, None, &mut [&mut inv]).unwrap();
         eprintln!("circle of 8, {method}:\n{s}");
         if method == gamenav::controller::Method::Orca {
-            assert_eq!(s.nav.arrived(), 8, "{s}");
-            assert!(s.reached_step.is_some() && s.nav.makespan() == s.reached_step);
-            assert_eq!(s.contacts_started, 0, "{s}");
-            assert!(s.nav.deadlock.is_none());
+            assert_eq!(s.stats.nav.arrived(), 8, "{s}");
+            assert!(
+                s.stats.reached_step.is_some() && s.stats.nav.makespan() == s.stats.reached_step
+            );
+            assert_eq!(s.stats.contacts.started, 0, "{s}");
+            assert!(s.stats.nav.deadlock.is_none());
         }
     }
 }
@@ -154,13 +164,13 @@ fn a_robot_with_no_neighbours_reaches_its_own_goal() {
     let world = parse(&text);
     let goals = world.goal.per_robot().unwrap().to_vec();
     let mut inv = Invariants::default();
-    let s = gamenav::run_world(world, None, None, &mut [&mut inv]).unwrap();
-    assert_eq!(s.nav.arrived(), 4, "{s}");
-    assert!(s.reached_step.is_some(), "{s}");
-    assert!(s.last.distance_to_goal < 0.3, "{s}");
+    let s = run_world(world, None, &mut [&mut inv]).unwrap();
+    assert_eq!(s.stats.nav.arrived(), 4, "{s}");
+    assert!(s.stats.reached_step.is_some(), "{s}");
+    assert!(s.stats.last.distance_to_goal < 0.3, "{s}");
     // Straight lines: a lone robot's path is its straight-line distance less the last T
     // (0.3 m of 5 m) it need not cover.
-    let ratio = s.nav.path_length_ratio();
+    let ratio = s.stats.nav.path_length_ratio();
     assert!((0.92..1.02).contains(&ratio), "{ratio}: {s}");
     assert_eq!(goals.len(), 4);
 }
@@ -183,23 +193,26 @@ fn deadlock_detector_flags_a_deadlock_and_not_a_success() {
             "obstacles: [Rect(center: (3.0, 0.0), width: 0.5, height: 8.0)],",
         )
         .replace("max_steps: 600,", "max_steps: 300,");
-    let s = gamenav::run_world(parse(&text), None, None, &mut []).unwrap();
+    let s = run_world(parse(&text), None, &mut []).unwrap();
     let d = s
+        .stats
         .nav
         .deadlock
         .as_ref()
         .unwrap_or_else(|| panic!("no deadlock flagged:\n{s}"));
     assert_eq!(d.robots, vec![0]);
     assert!(s.timeout(), "{s}");
-    let ok = gamenav::run_world(
+    let ok = run_world(
         gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap(),
-        None,
         None,
         &mut [],
     )
     .unwrap();
-    assert!(ok.reached_step.is_some());
-    assert!(ok.nav.deadlock.is_none(), "flagged a successful run:\n{ok}");
+    assert!(ok.stats.reached_step.is_some());
+    assert!(
+        ok.stats.nav.deadlock.is_none(),
+        "flagged a successful run:\n{ok}"
+    );
     assert!(!ok.timeout());
 }
 
@@ -233,16 +246,40 @@ fn orca_head_on_in_physics() {
             "goal: PerRobot([(5.0, 0.0), (-5.0, 0.0)]),",
         );
     let mut inv = Invariants::default();
-    let s = gamenav::run_method(
+    let s = run_method(
         parse(&text),
         gamenav::controller::Method::Orca,
         0.0,
         None,
-        None,
         &mut [&mut inv],
     )
     .unwrap();
-    assert_eq!(s.nav.arrived(), 2, "{s}");
-    assert_eq!(s.contacts_started, 0, "{s}");
-    assert!(s.nav.min_separation > 0.0, "{s}");
+    assert_eq!(s.stats.nav.arrived(), 2, "{s}");
+    assert_eq!(s.stats.contacts.started, 0, "{s}");
+    assert!(s.stats.nav.min_separation > 0.0, "{s}");
+}
+
+/// A world file that leaves the game's optional parameters out gets `GameParams::default`'s
+/// values: the defaults are defined once.
+#[test]
+fn schema_defaults_are_the_game_defaults() {
+    let text = r#"
+World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 10),
+    team: (
+        start: Positions([(0.0, 0.0)]),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed((5.0, 0.0)),
+    reach_threshold: 0.5,
+    obstacles: [],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 4.0,
+    ),
+)
+"#;
+    let w = parse(text);
+    assert_eq!(w.game, gamenav::controller::game::GameParams::default());
+    assert_eq!(w.sensor.range, w.game.sensing_distance);
 }

@@ -16,12 +16,16 @@ pub struct Greedy {
 }
 
 impl Controller for Greedy {
+    fn name(&self) -> &str {
+        "greedy"
+    }
+
     fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
         let (strategy, diagnostics) = constrained_step(&self.params, obs, obs.goal);
         Decision {
-            strategy,
             velocity: velocity_towards(obs.position, strategy, self.control_period, self.max_speed),
-            diagnostics,
+            strategy: Some(strategy),
+            report: Some(Box::new(diagnostics)),
         }
     }
 }
@@ -36,14 +40,18 @@ pub struct RandomWalk {
 }
 
 impl Controller for RandomWalk {
+    fn name(&self) -> &str {
+        "random"
+    }
+
     fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision {
         let angle = rng.random_range(0.0..std::f64::consts::TAU);
         let target = obs.position + Vec2::new(angle.cos(), angle.sin()) * self.params.alpha;
         let (strategy, diagnostics) = constrained_step(&self.params, obs, target);
         Decision {
-            strategy,
             velocity: velocity_towards(obs.position, strategy, self.control_period, self.max_speed),
-            diagnostics,
+            strategy: Some(strategy),
+            report: Some(Box::new(diagnostics)),
         }
     }
 }

@@ -10,7 +10,7 @@
 //! ```
 //!
 //! (the paper prints z_n without the `x_n +`, which is a direction, not a point; see the
-//! README's deviations). z_n is computed from the current position p_a, so J_a is a quadratic
+//! docs/deviations.md). z_n is computed from the current position p_a, so J_a is a quadratic
 //! in x_a with the isotropic Hessian 2 h_a I, h_a = b1 + n_a b2 - o_a b3:
 //!
 //! ```text
@@ -21,7 +21,7 @@
 //! unit action) the minimiser is d = -alpha grad_a / |grad_a|, and on the disk |d| <= alpha it
 //! is the Newton step -grad_a / (2 h_a) clipped to length alpha (when h_a > 0).
 
-use super::{Controller, Decision, Fallback, GameDiagnostics, Observation};
+use super::{Controller, Decision, Diagnostics, Observation};
 use crate::geom::Vec2;
 
 /// How a strategy's action is formed from the cost gradient.
@@ -107,33 +107,106 @@ impl Default for GameParams {
     }
 }
 
+/// Why the chosen strategy is not the plain gradient step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Fallback {
+    /// The gradient step was feasible.
+    #[default]
+    None,
+    /// The gradient step broke a constraint; the least-cost feasible candidate was taken
+    /// (possibly staying put).
+    Ring,
+    /// No candidate was feasible (the robot already stood within tau of something): the
+    /// candidate that breaks the constraints least was taken.
+    Escape,
+}
+
+/// Diagnostics of one robot's game at one control step (the game's and the baselines'
+/// one-player game's report, [`Decision::diagnostics`]).
+#[derive(Clone, Debug, Default)]
+pub struct GameDiagnostics {
+    /// Players in the game (the robot and its sensed neighbours): N'.
+    pub players: u32,
+    /// Obstacle points in the game: O.
+    pub obstacles: u32,
+    /// Iterations of Algorithm 1's loop.
+    pub iterations: u32,
+    /// Whether the strategies stopped changing by less than the tolerance within the bound.
+    pub converged: bool,
+    /// max over the game's players of |grad_i J_i| at the final strategies (before
+    /// normalisation).
+    pub nash_residual: f64,
+    /// Constraints the main player's gradient step broke at the final iteration.
+    pub active_constraints: u32,
+    /// How the main player's strategy was chosen.
+    pub fallback: Fallback,
+    /// Whether the paper's stability condition (second derivative of every player's cost
+    /// non-negative: beta1 + n beta2 - o beta3 >= 0) held for every player of the game.
+    pub stable: bool,
+    /// Nash residual after each iteration (only when tracing was asked for).
+    pub residual_trace: Vec<f64>,
+    /// The neighbours' estimated strategies at the end of the game, in the order of the
+    /// observation's neighbours (only when the controller keeps them:
+    /// [`GameController::keep_estimates`]).
+    pub estimates: Vec<Vec2>,
+    /// Goal, cohesion and obstacle terms of the robot's own cost at its chosen strategy.
+    pub cost_terms: [f64; 3],
+}
+
+impl Diagnostics for GameDiagnostics {
+    fn values(&self, visit: &mut dyn FnMut(&'static str, f64)) {
+        visit("iterations", self.iterations as f64);
+        visit("nash_residual", self.nash_residual);
+    }
+}
+
 /// The game controller: solves G_i and heads for the chosen strategy within one control
 /// period.
 #[derive(Clone, Debug)]
 pub struct GameController {
+    /// The method's name in outputs (`game`, or a variant's).
+    pub name: &'static str,
     pub params: GameParams,
     /// Control period, s: the strategy is reached at velocity (x - p) / period.
     pub control_period: f64,
     /// Speed limit of the velocity target, m/s.
     pub max_speed: f64,
-    /// Whether the decisions carry the estimated neighbour strategies.
+    /// Whether the decisions carry the estimated neighbour strategies
+    /// ([`GameDiagnostics::estimates`]: one allocation per robot and step, for the
+    /// recorder's internals layer).
     pub keep_estimates: bool,
 }
 
-impl Controller for GameController {
-    fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
-        let (strategy, diagnostics) = solve_keeping(&self.params, obs, false, self.keep_estimates);
-        let velocity =
-            super::velocity_towards(obs.position, strategy, self.control_period, self.max_speed);
-        Decision {
-            strategy,
-            velocity,
-            diagnostics,
+impl GameController {
+    /// The paper's game with `params`, without estimates kept.
+    pub fn new(params: GameParams, control_period: f64, max_speed: f64) -> Self {
+        Self {
+            name: "game",
+            params,
+            control_period,
+            max_speed,
+            keep_estimates: false,
         }
     }
+}
 
-    fn keep_estimates(&mut self, keep: bool) {
-        self.keep_estimates = keep;
+impl Controller for GameController {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
+        let (strategy, diagnostics) = solve_keeping(&self.params, obs, false, self.keep_estimates);
+        Decision {
+            velocity: super::velocity_towards(
+                obs.position,
+                strategy,
+                self.control_period,
+                self.max_speed,
+            ),
+            strategy: Some(strategy),
+            report: Some(Box::new(diagnostics)),
+        }
     }
 }
 

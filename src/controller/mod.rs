@@ -1,4 +1,4 @@
-//! Controllers: plain data in, a velocity target and diagnostics out.
+//! Controllers: plain data in, a velocity target (and the method's own diagnostics) out.
 //!
 //! This module imports neither rapier nor rerun: a controller sees only its own
 //! [`Observation`] and is unit-tested without physics.
@@ -33,73 +33,67 @@ pub struct Observation {
     pub neighbour_goals: Vec<Vec2>,
 }
 
-/// Why the chosen strategy is not the plain gradient step.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Fallback {
-    /// The gradient step was feasible.
-    #[default]
-    None,
-    /// The gradient step broke a constraint; the least-cost feasible candidate was taken
-    /// (possibly staying put).
-    Ring,
-    /// No candidate was feasible (the robot already stood within tau of something): the
-    /// candidate that breaks the constraints least was taken.
-    Escape,
-}
-
-/// Diagnostics of one robot's game at one control step.
-#[derive(Clone, Debug, Default)]
-pub struct GameDiagnostics {
-    /// Players in the game (the robot and its sensed neighbours): N'.
-    pub players: u32,
-    /// Obstacle points in the game: O.
-    pub obstacles: u32,
-    /// Iterations of Algorithm 1's loop.
-    pub iterations: u32,
-    /// Whether the strategies stopped changing by less than the tolerance within the bound.
-    pub converged: bool,
-    /// max over the game's players of |grad_i J_i| at the final strategies (before
-    /// normalisation).
-    pub nash_residual: f64,
-    /// Constraints the main player's gradient step broke at the final iteration.
-    pub active_constraints: u32,
-    /// How the main player's strategy was chosen.
-    pub fallback: Fallback,
-    /// Whether the paper's stability condition (second derivative of every player's cost
-    /// non-negative: beta1 + n beta2 - o beta3 >= 0) held for every player of the game.
-    pub stable: bool,
-    /// Nash residual after each iteration (only when tracing was asked for).
-    pub residual_trace: Vec<f64>,
-    /// The neighbours' estimated strategies at the end of the game, in the order of the
-    /// observation's neighbours (empty for methods without a game, and when no observer of
-    /// the run reads them: see [`Controller::keep_estimates`]).
-    pub estimates: Vec<Vec2>,
-    /// Goal, cohesion and obstacle terms of the robot's own cost at its chosen strategy
-    /// (zero for methods without a game).
-    pub cost_terms: [f64; 3],
+/// What a method reports about one decision beyond the decision itself: its own type (the
+/// game's is [`game::GameDiagnostics`]), read back by observers that know it through
+/// [`Decision::diagnostics`].
+///
+/// Named scalar values ([`Diagnostics::values`]) are what every observer can show without
+/// knowing the type: the recorder draws each as a per-frame series (mean and max over the
+/// robots), so a new controller's own figures appear in the Viewer with no code of ours.
+pub trait Diagnostics: std::any::Any + Send + Sync + std::fmt::Debug {
+    /// Visits this decision's named scalar values (e.g. `("iterations", 3.0)`).
+    fn values(&self, _visit: &mut dyn FnMut(&'static str, f64)) {}
 }
 
 /// A controller's answer for one robot.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct Decision {
-    /// The chosen strategy x_i: the point the robot heads for this control step.
-    pub strategy: Vec2,
     /// Velocity target handed to the actuator, m/s (|v| <= max speed).
     pub velocity: Vec2,
-    /// The game's diagnostics.
-    pub diagnostics: GameDiagnostics,
+    /// The point the robot heads for this control step, for methods that choose one (the
+    /// game's strategy x_i).
+    pub strategy: Option<Vec2>,
+    /// The method's own diagnostics, if it reports any.
+    pub report: Option<Box<dyn Diagnostics>>,
 }
 
-/// The one interface every method implements.
-pub trait Controller: Send + Sync {
-    /// Decides one robot's velocity target from its observation. `rng` is this robot's own
-    /// stream for this step (used by randomised methods only).
-    fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision;
+impl Decision {
+    /// A decision with only a velocity target.
+    pub fn velocity(velocity: Vec2) -> Self {
+        Self {
+            velocity,
+            ..Self::default()
+        }
+    }
 
-    /// Whether the decisions carry the game's estimated neighbour strategies (see
-    /// [`GameDiagnostics::estimates`]; on unless a run's observers all say they do not
-    /// read them). Methods without a game ignore it.
-    fn keep_estimates(&mut self, _keep: bool) {}
+    /// The method's diagnostics, if it reported diagnostics of type `T`.
+    pub fn diagnostics<T: Diagnostics>(&self) -> Option<&T> {
+        let d: &dyn std::any::Any = self.report.as_deref()?;
+        d.downcast_ref::<T>()
+    }
+}
+
+/// How much a controller reports: what the run's observers will read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Detail {
+    /// What summaries and `runs.csv` need.
+    #[default]
+    Summary,
+    /// Everything the recorder's internals layer draws (the game: its estimates of the
+    /// neighbours' strategies, one allocation per robot and step more).
+    Internals,
+}
+
+/// The one interface every method implements: one robot's observation in, its decision
+/// out. Implement it outside the crate and run it with
+/// [`crate::sim::Builder::controller`] (see `examples/custom_controller.rs`).
+pub trait Controller: Send + Sync {
+    /// The method's name in summaries, `runs.csv` and recordings (no commas or spaces).
+    fn name(&self) -> &str;
+
+    /// Decides one robot's velocity target from its observation. `rng` is this robot's own
+    /// stream for this step (a pure function of the run's seed, the step and the robot).
+    fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision;
 }
 
 /// The methods a world file or the command line can name.
@@ -148,19 +142,34 @@ impl Method {
         Method::ALL.into_iter().find(|m| m.name() == name)
     }
 
-    /// The controller this method runs with the world's game parameters.
-    pub fn controller(
+    /// The controller this method runs in `world` (with the world's game parameters,
+    /// control period and speed limit), reporting at `detail`.
+    pub fn controller(self, world: &crate::world::World, detail: Detail) -> Box<dyn Controller> {
+        self.controller_for(
+            &world.game,
+            world.control_period,
+            world.team.max_speed,
+            detail,
+        )
+    }
+
+    /// The controller this method runs with the game parameters `params` (the baselines
+    /// use alpha, tau and the sensing distance; ORCA tau), heading for its target within
+    /// `control_period` s at up to `max_speed` m/s, reporting at `detail`.
+    pub fn controller_for(
         self,
         params: &game::GameParams,
         control_period: f64,
         max_speed: f64,
+        detail: Detail,
     ) -> Box<dyn Controller> {
         let game = |params: game::GameParams| -> Box<dyn Controller> {
             Box::new(game::GameController {
+                name: self.name(),
                 params,
                 control_period,
                 max_speed,
-                keep_estimates: true,
+                keep_estimates: detail == Detail::Internals,
             })
         };
         match self {

@@ -14,7 +14,7 @@ use std::borrow::Cow;
 use dodgy_2d::{Agent, AvoidanceOptions, Obstacle};
 
 use super::game::GameParams;
-use super::{Controller, Decision, GameDiagnostics, Observation};
+use super::{Controller, Decision, Observation};
 use crate::geom::{Shape, Vec2};
 
 /// How far ahead ORCA avoids other robots, s.
@@ -72,6 +72,10 @@ fn polygon(shape: &Shape) -> Obstacle {
 }
 
 impl Controller for Orca {
+    fn name(&self) -> &str {
+        "orca"
+    }
+
     fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision {
         let agent = |position: Vec2, velocity: Vec2| Agent {
             position: g(position),
@@ -121,16 +125,7 @@ impl Controller for Orca {
         if speed > self.max_speed {
             velocity *= self.max_speed / speed;
         }
-        Decision {
-            strategy: obs.position + velocity * self.control_period,
-            velocity,
-            diagnostics: GameDiagnostics {
-                players: 1 + obs.neighbours.len() as u32,
-                obstacles: obs.obstacles.len() as u32,
-                converged: true,
-                stable: true,
-                ..GameDiagnostics::default()
-            },
-        }
+        // ORCA reports nothing beyond its velocity: it has no strategy point and no game.
+        Decision::velocity(velocity)
     }
 }

@@ -24,16 +24,18 @@ fn register_font() {
 }
 
 /// The paper's colours: full approach black, beta2 = 0 green, beta3 = 0 red, noise blue,
-/// random black (dashed), greedy purple (dashed); ORCA (not in the paper) orange.
+/// random black (dashed), greedy purple (dashed); ORCA (not in the paper) orange; a
+/// controller of the library's user teal.
 fn style(c: &Config) -> (RGBColor, bool) {
-    match (c.method, c.noise > 0.0) {
-        (Method::Game, false) => (BLACK, false),
-        (Method::Game, true) => (RGBColor(30, 90, 230), false),
-        (Method::GameNoCohesion, _) => (RGBColor(20, 160, 40), true),
-        (Method::GameNoObstacle, _) => (RGBColor(220, 30, 30), true),
-        (Method::Random, _) => (RGBColor(90, 90, 90), true),
-        (Method::Greedy, _) => (RGBColor(110, 0, 180), true),
-        (Method::Orca, _) => (RGBColor(240, 140, 0), false),
+    match (c.builtin(), c.noise > 0.0) {
+        (Some(Method::Game), false) => (BLACK, false),
+        (Some(Method::Game), true) => (RGBColor(30, 90, 230), false),
+        (Some(Method::GameNoCohesion), _) => (RGBColor(20, 160, 40), true),
+        (Some(Method::GameNoObstacle), _) => (RGBColor(220, 30, 30), true),
+        (Some(Method::Random), _) => (RGBColor(90, 90, 90), true),
+        (Some(Method::Greedy), _) => (RGBColor(110, 0, 180), true),
+        (Some(Method::Orca), _) => (RGBColor(240, 140, 0), false),
+        (None, _) => (RGBColor(0, 150, 150), false),
     }
 }
 

@@ -3,9 +3,7 @@
 use anyhow::Context;
 
 use super::{Plan, fmt_num};
-use crate::controller::Method;
-use crate::sim::Frame;
-use crate::world::World;
+use crate::summary::RunStats;
 
 /// Columns of `runs.csv`.
 pub const HEADER: &str = "world,instance,method,noise,reached,step_reached,steps,\
@@ -25,7 +23,8 @@ deadlock_step,deadlocked_robots,timeout";
 pub struct RunRecord {
     pub world: String,
     pub instance: u64,
-    pub method: Method,
+    /// The controller's name ([`crate::controller::Controller::name`]).
+    pub method: String,
     pub noise: f64,
     pub reached: bool,
     pub step_reached: Option<u64>,
@@ -62,21 +61,15 @@ pub struct RunRecord {
     pub deadlocked_robots: u64,
     /// Ran to the step limit without reaching the goal.
     pub timeout: bool,
-    /// Running state (not written).
-    nav: crate::navigation::NavStats,
-    max_steps: u64,
-    games: u64,
-    iterations_total: u64,
-    frames: u64,
 }
 
 impl RunRecord {
     /// An empty record for the run's identity.
-    pub fn new(world: &str, instance: u64, method: Method, noise: f64) -> Self {
+    pub fn new(world: &str, instance: u64, method: &str, noise: f64) -> Self {
         Self {
             world: world.to_owned(),
             instance,
-            method,
+            method: method.to_owned(),
             noise,
             reached: false,
             step_reached: None,
@@ -108,77 +101,55 @@ impl RunRecord {
             deadlock_step: None,
             deadlocked_robots: 0,
             timeout: false,
-            nav: Default::default(),
-            max_steps: 0,
-            games: 0,
-            iterations_total: 0,
-            frames: 0,
         }
     }
 
-    /// Folds one frame in.
-    pub fn observe(&mut self, world: &World, f: &Frame, ideal_distance: f64) {
-        self.nav.observe(world, f);
-        self.max_steps = world.max_steps;
-        let m = &f.metrics;
-        self.final_cohesion = m.cohesion;
-        self.final_connectivity = m.connectivity;
-        self.final_nearest_obstacle = m.nearest_obstacle_mean;
-        self.final_distance_to_goal = m.distance_to_goal;
-        self.min_nearest_obstacle = self.min_nearest_obstacle.min(m.nearest_obstacle_min);
-        if f.step == 0 {
-            return;
+    /// The record of a finished run from its fold, `max_steps` its step limit.
+    pub fn from_stats(
+        world: &str,
+        instance: u64,
+        method: &str,
+        noise: f64,
+        s: &RunStats,
+        max_steps: u64,
+    ) -> Self {
+        let nav = &s.nav;
+        let m = &s.last;
+        let games = s.games.clone().unwrap_or_default();
+        let reached = s.reached_step.is_some();
+        Self {
+            reached,
+            step_reached: s.reached_step,
+            steps: s.steps,
+            final_cohesion: m.cohesion,
+            mean_cohesion: s.means.cohesion,
+            mean_abs_cohesion_error: s.means.abs_cohesion_error,
+            final_connectivity: m.connectivity,
+            mean_connectivity: s.means.connectivity,
+            final_nearest_obstacle: m.nearest_obstacle_mean,
+            mean_nearest_obstacle: s.means.nearest_obstacle_mean,
+            min_nearest_obstacle: s.min_nearest_obstacle,
+            final_distance_to_goal: m.distance_to_goal,
+            mean_distance_to_goal: s.means.distance_to_goal,
+            contacts_robot_robot: s.contacts.started_robot_robot,
+            contacts_robot_obstacle: s.contacts.started - s.contacts.started_robot_robot,
+            robot_robot_pair_steps: s.contacts.robot_robot_pair_steps,
+            robot_obstacle_pair_steps: s.contacts.robot_obstacle_pair_steps,
+            deepest_penetration: s.contacts.deepest_penetration,
+            iterations_mean: games.iterations_mean(),
+            iterations_max: games.iterations_max as u64,
+            max_nash_residual: games.max_nash_residual,
+            stability_failures: games.stability_failures,
+            robots_arrived: nav.arrived() as u64,
+            makespan: nav.makespan(),
+            mean_time_to_goal: nav.mean_time_to_goal(),
+            path_length_ratio: nav.path_length_ratio(),
+            min_separation: nav.min_separation,
+            deadlock_step: nav.deadlock.as_ref().map(|d| d.step),
+            deadlocked_robots: nav.deadlock.as_ref().map_or(0, |d| d.robots.len() as u64),
+            timeout: !reached && s.steps >= max_steps,
+            ..Self::new(world, instance, method, noise)
         }
-        self.steps = f.step;
-        if m.reached && self.step_reached.is_none() {
-            self.step_reached = Some(f.step);
-            self.reached = true;
-        }
-        self.frames += 1;
-        let k = self.frames as f64;
-        let upd = |mean: &mut f64, x: f64| *mean += (x - *mean) / k;
-        upd(&mut self.mean_cohesion, m.cohesion);
-        upd(
-            &mut self.mean_abs_cohesion_error,
-            (m.cohesion - ideal_distance).abs(),
-        );
-        upd(&mut self.mean_connectivity, m.connectivity);
-        upd(&mut self.mean_nearest_obstacle, m.nearest_obstacle_mean);
-        upd(&mut self.mean_distance_to_goal, m.distance_to_goal);
-        let c = f.contacts;
-        self.contacts_robot_robot += c.started_robot_robot as u64;
-        self.contacts_robot_obstacle += (c.started - c.started_robot_robot) as u64;
-        self.robot_robot_pair_steps += c.robot_robot as u64;
-        self.robot_obstacle_pair_steps += c.robot_obstacle as u64;
-        self.deepest_penetration = self.deepest_penetration.max(c.deepest_penetration);
-        for d in f.decisions {
-            let g = &d.diagnostics;
-            self.games += 1;
-            self.iterations_total += g.iterations as u64;
-            self.iterations_max = self.iterations_max.max(g.iterations as u64);
-            self.max_nash_residual = self.max_nash_residual.max(g.nash_residual);
-            self.stability_failures += (!g.stable) as u64;
-        }
-    }
-
-    /// Completes the derived fields once the run has ended.
-    pub fn finish(&mut self) {
-        let nav = &self.nav;
-        self.robots_arrived = nav.arrived() as u64;
-        self.makespan = nav.makespan();
-        self.mean_time_to_goal = nav.mean_time_to_goal();
-        self.path_length_ratio = nav.path_length_ratio();
-        self.min_separation = nav.min_separation;
-        self.deadlock_step = nav.deadlock.as_ref().map(|d| d.step);
-        self.deadlocked_robots = nav.deadlock.as_ref().map_or(0, |d| d.robots.len() as u64);
-        self.timeout = !self.reached && self.steps >= self.max_steps;
-        // The running state is not part of the record.
-        self.nav = Default::default();
-        self.iterations_mean = if self.games > 0 {
-            self.iterations_total as f64 / self.games as f64
-        } else {
-            0.0
-        };
     }
 
     /// The row, in [`HEADER`]'s column order; numbers in their shortest exact form.
@@ -187,7 +158,7 @@ impl RunRecord {
         [
             self.world.clone(),
             self.instance.to_string(),
-            self.method.to_string(),
+            self.method.clone(),
             f(self.noise),
             self.reached.to_string(),
             self.step_reached.map_or(String::new(), |s| s.to_string()),
@@ -240,12 +211,7 @@ impl RunRecord {
             v[i].parse::<u64>()
                 .with_context(|| format!("column {i}: {:?} is not a count", v[i]))
         };
-        let mut r = RunRecord::new(
-            v[0],
-            int(1)?,
-            Method::parse(v[2]).with_context(|| format!("unknown method {:?}", v[2]))?,
-            num(3)?,
-        );
+        let mut r = RunRecord::new(v[0], int(1)?, v[2], num(3)?);
         r.reached = v[4] == "true";
         r.step_reached = if v[5].is_empty() { None } else { Some(int(5)?) };
         r.steps = int(6)?;

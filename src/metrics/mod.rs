@@ -1,5 +1,7 @@
 //! The paper's metrics (Section IV), as pure functions of a frame's state.
 
+mod amg;
+
 use crate::geom::{Shape, Vec2};
 use crate::sensing::Neighbours;
 
@@ -175,7 +177,7 @@ pub fn cohesion(positions: &[Vec2]) -> f64 {
 }
 
 /// Team sizes up to which cohesion is the exact all-pairs mean (about 130,000 pairs);
-/// above, the projection formula of [`Cohesion`].
+/// above, the projection formula (the mean over 64 directions of the sorted projections).
 pub const EXACT_COHESION_MAX: usize = 512;
 
 /// Directions of the projection formula.
@@ -562,7 +564,7 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -
 }
 
 /// Team size from which the sparse solver's preconditioner is the aggregation multigrid
-/// V-cycle of L + sigma I (see [`crate::amg`]) instead of the diagonal (Jacobi). Cold, the
+/// V-cycle of L + sigma I (`metrics/amg.rs`) instead of the diagonal (Jacobi). Cold, the
 /// multigrid one needs 4 to 17 times fewer iterations from 300 robots up
 /// (`cargo test --release --lib lambda2_preconditioners -- --nocapture`). Only frames whose
 /// graph changed are solved: in the 1,000-robot bench swarm over 60 simulated s, 304 of 600
@@ -618,7 +620,7 @@ fn lobpcg_lambda2_with(
         &inv_degree[..n],
     );
     // L as padded rows: every product below goes through it.
-    let ell = std::rc::Rc::new(crate::amg::Ell::new(n, |i| graph.of(i)));
+    let ell = std::rc::Rc::new(amg::Ell::new(n, |i| graph.of(i)));
     let apply = |x: &[f64], y: &mut [f64]| ell.apply(0.0, x, y);
     apply(x, lx);
     let mut theta = dot(x, lx);
@@ -627,7 +629,7 @@ fn lobpcg_lambda2_with(
     // approximated well, yet positive.
     let mut amg = if multigrid {
         let sigma = (0.1 * theta).max(1e-9);
-        crate::amg::Amg::new(n, |i| graph.of(i), sigma, ell.clone())
+        amg::Amg::new(n, |i| graph.of(i), sigma, ell.clone())
     } else {
         None
     };

@@ -1,13 +1,12 @@
-//! One helper thread for the short, frequent parallel sections of a simulation step.
+//! One helper thread for the short, frequent parallel sections of a step (internal to
+//! `sim`: [`super::schedule`] is its only user, and holds its only `unsafe` call).
 //!
-//! A 100-robot step takes about 0.25 ms, and its games could share two cores. rayon's idle
-//! threads go to sleep some tens of microseconds after their last job, and waking one costs
-//! about 80 us on this kind of VM (measured: a join of two 50 us jobs after 100 us of serial
-//! work took 234 us through rayon, against 202 us one after the other). A [`Crew`] keeps one
-//! helper thread that waits for work by spinning (with `spin_loop` hints, yielding now and
-//! then) for up to [`SPIN_FOR`] after its last job, then parks: a hand-off costs a few
-//! microseconds (the same test: 152 us against the ideal 150). The price is a second core
-//! kept busy while a run goes on.
+//! rayon's idle threads go to sleep some tens of microseconds after their last job, and
+//! waking one costs more than a small team's whole parallel section on a 2-core VM. A
+//! [`Crew`] keeps one helper thread that waits for work by spinning (with `spin_loop` hints,
+//! yielding now and then) for up to [`SPIN_FOR`] after its last job, then parks: a hand-off
+//! costs a few microseconds. The price is a second core kept busy while a run goes on.
+//! (Measurements: PERFORMANCE.md.)
 //!
 //! [`Crew::join`] is rayon's `join` with that helper: `a` runs on the calling thread, `b` on
 //! the helper, or on the caller if the helper has not taken it by the time `a` is done. So

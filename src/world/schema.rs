@@ -1,10 +1,12 @@
 //! The world file's serde types: they mirror the RON text one to one.
 //!
 //! Every struct denies unknown fields; every field is either required or carries a
-//! `#[serde(default)]` whose value is documented here and in the README. Validation
+//! `#[serde(default)]` whose value is documented here and in docs/world-schema.md. Validation
 //! (`super::validate`) turns a [`WorldFile`] into a checked [`super::World`].
 
 use serde::Deserialize;
+
+use crate::controller::game::GameParams;
 
 /// A 2D point or vector in a world file: `(x, y)`, metres.
 pub type P2 = (f64, f64);
@@ -236,20 +238,22 @@ pub enum ActionSpec {
 }
 
 fn yes() -> bool {
-    true
+    GameParams::default().predictive_constraints
 }
 fn game() -> String {
     "game".to_owned()
 }
+// The game's defaults are defined once, in `GameParams::default`; the schema takes them from
+// there.
 fn default_tolerance() -> f64 {
-    1e-3
+    GameParams::default().tolerance
 }
 fn default_iterations() -> u64 {
-    20
+    GameParams::default().max_iterations as u64
 }
 fn default_directions() -> u64 {
-    16
+    GameParams::default().candidate_directions as u64
 }
 fn default_relaxation() -> f64 {
-    0.5
+    GameParams::default().relaxation
 }

@@ -3,7 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use gamenav::sim::{Frame, Observer};
+use gamenav::sim::{Flow, Frame, Observer, RunInfo, Simulation};
+use gamenav::summary::Summary;
 use gamenav::world::World;
 
 /// The repository root.
@@ -37,7 +38,8 @@ pub const OVERLAP_TOLERANCE: f64 = 0.02;
 pub const SPEED_TOLERANCE: f64 = 0.05;
 
 impl Observer for Invariants {
-    fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+        let world = run.world;
         self.frames += 1;
         let r = world.team.radius;
         for (i, (p, v)) in f.positions.iter().zip(f.velocities).enumerate() {
@@ -101,7 +103,7 @@ impl Observer for Invariants {
         }
         anyhow::ensure!(f.metrics.cohesion.is_finite() && f.metrics.connectivity.is_finite());
         anyhow::ensure!((0.0..=100.0 + 1e-9).contains(&f.metrics.connectivity));
-        Ok(())
+        Ok(Flow::Continue)
     }
 }
 
@@ -124,12 +126,12 @@ impl Capture {
 }
 
 impl Observer for Capture {
-    fn on_frame(&mut self, _: &World, f: &Frame) -> anyhow::Result<()> {
+    fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         if f.step == self.step {
             self.positions = Some(f.positions.to_vec());
         }
         self.metrics.push((f.step, f.metrics));
-        Ok(())
+        Ok(Flow::Continue)
     }
 }
 
@@ -191,4 +193,69 @@ pub fn load_to_limit(path: &Path) -> World {
     let mut w = gamenav::world::load(path).expect("world loads");
     w.stop_at_goal = false;
     w
+}
+
+/// Runs `world` with its own method for `steps` (its own limit when `None`) with a summary
+/// and `observers`; an error if the run fails.
+pub fn run_world(
+    world: World,
+    steps: Option<u64>,
+    observers: &mut [&mut dyn Observer],
+) -> anyhow::Result<Summary> {
+    let method = world.method;
+    run_method(world, method, 0.0, steps, observers)
+}
+
+/// [`run_world`] with `method` and sensor noise `noise`.
+pub fn run_method(
+    world: World,
+    method: gamenav::controller::Method,
+    noise: f64,
+    steps: Option<u64>,
+    observers: &mut [&mut dyn Observer],
+) -> anyhow::Result<Summary> {
+    let mut summary = Summary::default();
+    let mut b = Simulation::builder(world)
+        .method(method)
+        .noise(noise)
+        .observer(&mut summary);
+    if let Some(n) = steps {
+        b = b.steps(n);
+    }
+    for o in observers.iter_mut() {
+        b = b.observer(&mut **o);
+    }
+    b.run()?.ok()?;
+    Ok(summary)
+}
+
+/// [`run_world`], recorded to `rrd` with the team size's default layers (the game's
+/// internals, estimates included, for teams of up to 100).
+pub fn record_world(
+    world: World,
+    steps: Option<u64>,
+    rrd: &Path,
+    observers: &mut [&mut dyn Observer],
+) -> anyhow::Result<Summary> {
+    let options = gamenav::record::RecordOptions::for_team(world.robot_count());
+    let detail = if options.internals {
+        gamenav::controller::Detail::Internals
+    } else {
+        gamenav::controller::Detail::Summary
+    };
+    let mut recorder = gamenav::record::Recorder::create(rrd, &world, &options)?;
+    let mut summary = Summary::default();
+    let controller = world.method.controller(&world, detail);
+    let mut b = Simulation::builder(world)
+        .controller(controller)
+        .observer(&mut summary)
+        .observer(&mut recorder);
+    if let Some(n) = steps {
+        b = b.steps(n);
+    }
+    for o in observers.iter_mut() {
+        b = b.observer(&mut **o);
+    }
+    b.run()?.ok()?;
+    Ok(summary)
 }

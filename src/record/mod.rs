@@ -15,131 +15,19 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use rerun::blueprint::components::{PanelState, PlayState};
-use rerun::blueprint::{
-    Blueprint, BlueprintPanel, Grid, Horizontal, SelectionPanel, Spatial2DView, Tabs, TimePanel,
-    TimeSeriesView,
-};
 
+use crate::controller::game::GameDiagnostics;
 use crate::geom::{Shape, Vec2, circle};
-use crate::sim::{Frame, Observer};
+use crate::sim::{Flow, Frame, Observer, RunEnd, RunInfo};
 use crate::world::{Goal, World};
 
-/// Name of the recording property that holds the [`RunSpec`] (under `__properties`).
-pub const RUN_PROPERTY: &str = "gamenav_run";
+mod blueprint;
+mod curves;
+mod spec;
 
-/// What a recording holds to be re-run exactly: the world file's text and hash, the run's
-/// choices, and the build that made it.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct RunSpec {
-    /// The world file as given on the command line.
-    pub world_file: String,
-    /// Its text, whole.
-    pub world_text: String,
-    /// FNV-1a 64 of the text, hex.
-    pub world_hash: String,
-    /// `--seed`, if it replaced the file's.
-    pub seed: Option<u64>,
-    /// `--instance`, if a randomised instance ran.
-    pub instance: Option<u64>,
-    pub method: String,
-    pub noise: f64,
-    /// `--steps`, if it replaced the world's limit.
-    pub steps: Option<u64>,
-    pub gamenav_version: String,
-    pub git_revision: String,
-}
-
-/// FNV-1a, 64 bits.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
-impl RunSpec {
-    /// The spec of a run of the world file `world_file` (text `world_text`).
-    pub fn new(
-        world_file: &Path,
-        world_text: &str,
-        seed: Option<u64>,
-        instance: Option<u64>,
-        method: crate::controller::Method,
-        noise: f64,
-        steps: Option<u64>,
-    ) -> Self {
-        Self {
-            world_file: world_file.display().to_string(),
-            world_text: world_text.to_owned(),
-            world_hash: format!("{:016x}", fnv1a(world_text.as_bytes())),
-            seed,
-            instance,
-            method: method.name().to_owned(),
-            noise,
-            steps,
-            gamenav_version: env!("CARGO_PKG_VERSION").to_owned(),
-            git_revision: env!("GAMENAV_GIT_REVISION").to_owned(),
-        }
-    }
-
-    /// A short Markdown description, for the Viewer.
-    fn markdown(&self) -> String {
-        format!(
-            "# gamenav run\n\n| | |\n|---|---|\n| world file | `{}` |\n| world hash (FNV-1a 64) | `{}` |\n| seed | {} |\n| instance | {} |\n| method | {} |\n| noise | {} |\n| step limit | {} |\n| gamenav | {} ({}) |\n\nReplay: `gamenav run --reproduce THIS.rrd`\n",
-            self.world_file,
-            self.world_hash,
-            self.seed.map_or("the file's".into(), |s| s.to_string()),
-            self.instance
-                .map_or("the file as written".into(), |k| k.to_string()),
-            self.method,
-            self.noise,
-            self.steps.map_or("the world's".into(), |s| s.to_string()),
-            self.gamenav_version,
-            self.git_revision
-        )
-    }
-}
-
-/// Reads the [`RunSpec`] back from a recording gamenav wrote.
-pub fn read_run_spec(path: &Path) -> anyhow::Result<RunSpec> {
-    use arrow::array::{Array, ListArray, StringArray};
-    let file = std::fs::File::open(path)
-        .with_context(|| format!("cannot open recording {}", path.display()))?;
-    let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
-        .with_context(|| format!("{} is not a Rerun recording", path.display()))?;
-    let wanted = format!("/__properties/{RUN_PROPERTY}");
-    for msg in messages {
-        let msg = msg.with_context(|| format!("{}: damaged recording", path.display()))?;
-        let re_log_types::LogMsg::ArrowMsg(_, arrow_msg) = msg else {
-            continue;
-        };
-        let batch = &arrow_msg.batch;
-        let entity = batch.schema().metadata().get("rerun:entity_path").cloned();
-        if entity.as_deref() != Some(wanted.as_str()) {
-            continue;
-        }
-        for (field, column) in batch.schema().fields().iter().zip(batch.columns()) {
-            if !field.name().ends_with(":text") {
-                continue;
-            }
-            let Some(list) = column.as_any().downcast_ref::<ListArray>() else {
-                continue;
-            };
-            let values = list.values();
-            if let Some(text) = values.as_any().downcast_ref::<StringArray>()
-                && !text.is_empty()
-            {
-                return ron::from_str(text.value(0)).with_context(|| {
-                    format!("{}: unreadable gamenav run properties", path.display())
-                });
-            }
-        }
-    }
-    anyhow::bail!(
-        "{} holds no gamenav run properties (not written by gamenav, or by a version before --reproduce)",
-        path.display()
-    )
-}
+pub use blueprint::{blueprint, robot_color};
+pub use curves::{CurveSeries, write_curves};
+pub use spec::{RUN_PROPERTY, RunSpec, read_run_spec};
 
 /// How many past frames a trail shows.
 pub const DEFAULT_TRAIL: usize = 60;
@@ -205,6 +93,10 @@ pub struct Recorder {
     constants: (f64, f64),
     /// The robots' and the metrics' rows since they were last sent.
     pending: Pending,
+    /// The series paths of the method's reported values: (name, mean path, max path).
+    reported: Vec<(&'static str, String, String)>,
+    /// Finished or abandoned (otherwise dropping the recorder removes its file).
+    done: bool,
 }
 
 /// The per-frame rows of the robots and of the metric series, kept for up to
@@ -223,7 +115,7 @@ struct Pending {
     positions: Vec<[f32; 2]>,
     arrows: Vec<[f32; 2]>,
     /// The scalar series (entity path, rows), in the order first met.
-    series: Vec<(&'static str, Series)>,
+    series: Vec<(String, Series)>,
 }
 
 /// One scalar series' rows: (step, simulated time, value).
@@ -253,14 +145,14 @@ impl Pending {
     }
 
     /// Adds `x` to the series at `path` at the current frame.
-    fn scalar(&mut self, path: &'static str, x: f64) {
+    fn scalar(&mut self, path: &str, x: f64) {
         let Some((step, time)) = self.now else {
             return;
         };
-        let k = match self.series.iter().position(|(p, _)| *p == path) {
+        let k = match self.series.iter().position(|(p, _)| p == path) {
             Some(k) => k,
             None => {
-                self.series.push((path, Series::default()));
+                self.series.push((path.to_owned(), Series::default()));
                 self.series.len() - 1
             }
         };
@@ -295,7 +187,7 @@ impl Pending {
         for (path, s) in &mut self.series {
             if !s.steps.is_empty() {
                 rec.send_columns(
-                    *path,
+                    path.as_str(),
                     clocks(&s.steps, &s.times),
                     rerun::Scalars::new(s.values.iter().copied()).columns_of_unit_batches()?,
                 )?;
@@ -335,93 +227,6 @@ fn p(v: Vec2) -> [f32; 2] {
     [v.x as f32, v.y as f32]
 }
 
-/// A distinct colour per robot (golden-ratio hues).
-pub fn robot_color(i: usize) -> rerun::Color {
-    let h = (i as f64 * 0.618_033_988_75).fract() * 6.0;
-    let (s, v) = (0.65, 0.9);
-    let c = v * s;
-    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
-    let (r, g, b) = match h as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = v - c;
-    let to = |u: f64| ((u + m) * 255.0).round() as u8;
-    rerun::Color::from_rgb(to(r), to(g), to(b))
-}
-
-/// The Viewer layout: the world beside the team metrics first; the game's internals in
-/// second tabs (the world with every robot's strategy, estimates and sensing disk, and the
-/// robots' cost terms), hidden until their tab is opened.
-pub fn blueprint() -> Blueprint {
-    let plot = |title: &str, origin: &str| TimeSeriesView::new(title).with_origin(origin).into();
-    // The robots' velocity arrows start at the robots: their origins are the robots'
-    // positions, mapped in the viewer rather than written twice per frame.
-    let robots = || {
-        use rerun::blueprint::VisualizableArchetype as _;
-        [
-            rerun::Points2D::update_fields().visualizer(),
-            rerun::Arrows2D::update_fields()
-                .visualizer()
-                .with_mappings([
-                    rerun::blueprint::components::VisualizerComponentMapping::from(
-                        rerun::blueprint::VisualizerComponentMapping::new_source_component(
-                            "Arrows2D:origins",
-                            "Points2D:positions",
-                        ),
-                    ),
-                ]),
-        ]
-    };
-    Blueprint::new(
-        Horizontal::new([
-            Tabs::new([
-                Spatial2DView::new("World")
-                    .with_origin("/")
-                    .with_contents(["+ /world/**", "- /world/internals/**"])
-                    .with_overrides("world/robots", robots())
-                    .into(),
-                Spatial2DView::new("World + game internals")
-                    .with_origin("/")
-                    .with_contents(["+ /world/**"])
-                    .with_overrides("world/robots", robots())
-                    .into(),
-            ])
-            .into(),
-            Tabs::new([
-                Grid::new([
-                    plot("Cohesion: mean pairwise distance (m)", "/metrics/cohesion"),
-                    plot("Connectivity: 100·λ2/N (%)", "/metrics/connectivity"),
-                    plot("Nearest obstacle (m)", "/metrics/nearest_obstacle"),
-                    plot("Distance to goal (m)", "/metrics/distance_to_goal"),
-                    plot("Contacts (pairs)", "/metrics/contacts"),
-                    plot("Game iterations", "/metrics/game"),
-                ])
-                .with_grid_columns(2)
-                .with_name("Team metrics")
-                .into(),
-                TimeSeriesView::new("Robots: cost terms, Nash residual, iterations")
-                    .with_origin("/robots")
-                    .into(),
-            ])
-            .into(),
-        ])
-        .with_column_shares([0.55, 0.45]),
-    )
-    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
-    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
-    .with_time_panel(
-        TimePanel::new()
-            .with_state(PanelState::Expanded)
-            .with_timeline("step")
-            .with_play_state(PlayState::Following),
-    )
-}
-
 /// The temporary path a recording is written to before it is renamed to `dest`.
 pub fn temp_path(dest: &Path) -> PathBuf {
     let name = dest
@@ -458,6 +263,8 @@ impl Recorder {
             contacts_shown: false,
             constants: (world.game.ideal_distance, world.reach_threshold),
             pending: Pending::default(),
+            reported: Vec::new(),
+            done: false,
         };
         // The static parts are written before the run starts (also a first check that the
         // file can be written), not encoded by Rerun's threads while the run's own threads
@@ -466,6 +273,7 @@ impl Recorder {
             .log_static(world, options.spec.as_ref())
             .and_then(|()| r.flush())
         {
+            let mut r = r;
             r.abandon();
             return Err(e);
         }
@@ -588,8 +396,6 @@ impl Recorder {
             ("metrics/contacts/robot_robot", "robot-robot"),
             ("metrics/contacts/robot_obstacle", "robot-obstacle"),
             ("metrics/contacts/started", "started"),
-            ("metrics/game/iterations_mean", "mean"),
-            ("metrics/game/iterations_max", "max"),
         ] {
             let mut style = rerun::SeriesLines::new().with_names([name]);
             if name == "R" || name == "T" {
@@ -602,25 +408,31 @@ impl Recorder {
     }
 
     /// Logs the robots' full paths at the last frame, flushes the recording and renames it
-    /// into place.
-    pub fn finish(mut self) -> anyhow::Result<PathBuf> {
-        match self.finish_inner() {
-            Ok(()) => {}
-            Err(e) => {
-                self.abandon();
-                return Err(e);
-            }
+    /// into place (on failure, removes it).
+    pub fn finish(&mut self) -> anyhow::Result<PathBuf> {
+        if let Err(e) = self.finish_inner() {
+            self.abandon();
+            return Err(e);
         }
-        let Self { rec, tmp, dest, .. } = self;
-        drop(rec);
-        std::fs::rename(&tmp, &dest).with_context(|| {
+        self.done = true;
+        // Dropping the stream writes the file's end.
+        drop(std::mem::replace(
+            &mut self.rec,
+            rerun::RecordingStream::disabled(),
+        ));
+        std::fs::rename(&self.tmp, &self.dest).with_context(|| {
             format!(
                 "cannot move recording {} to {}",
-                tmp.display(),
-                dest.display()
+                self.tmp.display(),
+                self.dest.display()
             )
         })?;
-        Ok(dest)
+        Ok(self.dest.clone())
+    }
+
+    /// Where the recording goes once finished.
+    pub fn path(&self) -> &Path {
+        &self.dest
     }
 
     /// The full paths and the final flush.
@@ -659,16 +471,23 @@ impl Recorder {
     }
 
     /// Drops the recording and deletes its temporary file.
-    pub fn abandon(self) {
-        let Self { rec, tmp, .. } = self;
-        drop(rec);
-        let _ = std::fs::remove_file(tmp);
+    pub fn abandon(&mut self) {
+        if self.done {
+            return;
+        }
+        self.done = true;
+        drop(std::mem::replace(
+            &mut self.rec,
+            rerun::RecordingStream::disabled(),
+        ));
+        let _ = std::fs::remove_file(&self.tmp);
     }
 
-    /// The game's internals of this frame's decisions, made from the previous frame's
-    /// positions and neighbour lists: per robot its strategy, its neighbours' estimated
-    /// strategies with lines from where they were, its sensing disk, and as scalars its cost
-    /// terms, Nash residual and iterations.
+    /// The internals of this frame's decisions, made from the previous frame's positions
+    /// and neighbour lists: per robot its sensing disk, the point it chose (where the
+    /// method has one) and the values its method reports as per-robot series; for the
+    /// game, its neighbours' estimated strategies with lines from where they were, and its
+    /// cost terms.
     fn log_internals(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         let Some(state) = self.internals.as_mut() else {
             return Ok(());
@@ -679,57 +498,107 @@ impl Recorder {
                 let color = self.colors[i];
                 let base = format!("world/internals/robot_{i}");
                 let from = state.positions[i];
-                rec.log(
-                    format!("{base}/strategy"),
-                    &rerun::Points2D::new([p(d.strategy)])
-                        .with_radii([0.07_f32])
-                        .with_colors([color]),
-                )?;
-                let neighbours = state.neighbours.of(i);
-                let pairs: Vec<(Vec2, Vec2)> = neighbours
-                    .iter()
-                    .zip(&d.diagnostics.estimates)
-                    .map(|(&j, e)| (state.positions[j as usize], *e))
-                    .collect();
-                rec.log(
-                    format!("{base}/estimates"),
-                    &rerun::Points2D::new(pairs.iter().map(|(_, e)| p(*e)))
-                        .with_radii([0.05_f32])
-                        .with_colors([color]),
-                )?;
-                rec.log(
-                    format!("{base}/estimate_lines"),
-                    &rerun::LineStrips2D::new(pairs.iter().map(|(a, e)| [p(*a), p(*e)]))
-                        .with_radii([0.01_f32])
-                        .with_colors([color]),
-                )?;
+                if let Some(x) = d.strategy {
+                    rec.log(
+                        format!("{base}/strategy"),
+                        &rerun::Points2D::new([p(x)])
+                            .with_radii([0.07_f32])
+                            .with_colors([color]),
+                    )?;
+                }
                 rec.log(
                     format!("{base}/sensing"),
-                    &rerun::LineStrips2D::new([circle(from, world.game.sensing_distance, 48)
+                    &rerun::LineStrips2D::new([circle(from, world.sensor.range, 48)
                         .into_iter()
                         .map(p)
                         .collect::<Vec<_>>()])
                     .with_radii([0.01_f32])
                     .with_colors([color]),
                 )?;
-                let g = &d.diagnostics;
                 let series = format!("robots/robot_{i}");
-                for (name, x) in [
-                    ("cost/goal", g.cost_terms[0]),
-                    ("cost/cohesion", g.cost_terms[1]),
-                    ("cost/obstacle", g.cost_terms[2]),
-                    ("nash_residual", g.nash_residual),
-                    ("iterations", g.iterations as f64),
-                ] {
-                    if x.is_finite() {
-                        rec.log(format!("{series}/{name}"), &rerun::Scalars::single(x))?;
+                if let Some(g) = d.diagnostics::<GameDiagnostics>() {
+                    if !g.estimates.is_empty() {
+                        let neighbours = state.neighbours.of(i);
+                        let pairs: Vec<(Vec2, Vec2)> = neighbours
+                            .iter()
+                            .zip(&g.estimates)
+                            .map(|(&j, e)| (state.positions[j as usize], *e))
+                            .collect();
+                        rec.log(
+                            format!("{base}/estimates"),
+                            &rerun::Points2D::new(pairs.iter().map(|(_, e)| p(*e)))
+                                .with_radii([0.05_f32])
+                                .with_colors([color]),
+                        )?;
+                        rec.log(
+                            format!("{base}/estimate_lines"),
+                            &rerun::LineStrips2D::new(pairs.iter().map(|(a, e)| [p(*a), p(*e)]))
+                                .with_radii([0.01_f32])
+                                .with_colors([color]),
+                        )?;
                     }
+                    for (name, x) in [
+                        ("cost/goal", g.cost_terms[0]),
+                        ("cost/cohesion", g.cost_terms[1]),
+                        ("cost/obstacle", g.cost_terms[2]),
+                    ] {
+                        if x.is_finite() {
+                            rec.log(format!("{series}/{name}"), &rerun::Scalars::single(x))?;
+                        }
+                    }
+                }
+                if let Some(r) = d.report.as_deref() {
+                    let mut failed = Ok(());
+                    r.values(&mut |name, x| {
+                        if x.is_finite() && failed.is_ok() {
+                            failed = rec
+                                .log(format!("{series}/{name}"), &rerun::Scalars::single(x))
+                                .map_err(anyhow::Error::from);
+                        }
+                    });
+                    failed?;
                 }
             }
         }
         state.positions = f.positions.to_vec();
         state.neighbours = f.neighbours.clone();
         Ok(())
+    }
+
+    /// The mean and max over the robots of each value the method reports (none for a
+    /// method that reports nothing), as `metrics/method/<name>/{mean,max}`.
+    fn log_reported(&mut self, f: &Frame) {
+        // (name, sum, max, count) in the order first met.
+        let mut acc: Vec<(&'static str, f64, f64, u32)> = Vec::new();
+        for d in f.decisions {
+            if let Some(r) = d.report.as_deref() {
+                r.values(&mut |name, x| match acc.iter_mut().find(|a| a.0 == name) {
+                    Some(a) => {
+                        a.1 += x;
+                        a.2 = a.2.max(x);
+                        a.3 += 1;
+                    }
+                    None => acc.push((name, x, x, 1)),
+                });
+            }
+        }
+        for (name, sum, max, count) in acc {
+            let k = match self.reported.iter().position(|r| r.0 == name) {
+                Some(k) => k,
+                None => {
+                    self.reported.push((
+                        name,
+                        format!("metrics/method/{name}/mean"),
+                        format!("metrics/method/{name}/max"),
+                    ));
+                    self.reported.len() - 1
+                }
+            };
+            let (_, mean_path, max_path) = &self.reported[k];
+            let (mean_path, max_path) = (mean_path.clone(), max_path.clone());
+            self.scalar(&mean_path, sum / count as f64);
+            self.scalar(&max_path, max);
+        }
     }
 
     /// The constant reference series at the current frame.
@@ -740,7 +609,7 @@ impl Recorder {
     }
 
     /// A metric's value at the current frame (none where it is not finite).
-    fn scalar(&mut self, path: &'static str, x: f64) {
+    fn scalar(&mut self, path: &str, x: f64) {
         if x.is_finite() {
             self.pending.scalar(path, x);
         }
@@ -774,13 +643,32 @@ fn log_goal(
     Ok(())
 }
 
+impl Drop for Recorder {
+    /// A recorder neither finished nor abandoned (a run that never started) leaves no file.
+    fn drop(&mut self) {
+        self.abandon();
+    }
+}
+
 impl Observer for Recorder {
-    /// Only the game-internals layer draws the estimates.
-    fn wants_estimates(&self) -> bool {
-        self.internals.is_some()
+    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+        self.record_frame(run.world, f)?;
+        Ok(Flow::Continue)
     }
 
-    fn on_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
+    /// Finishes the file (renamed into place), or removes it when the run failed.
+    fn on_finish(&mut self, _run: &RunInfo, end: &RunEnd) -> anyhow::Result<()> {
+        if end.is_failure() {
+            self.abandon();
+        } else {
+            self.finish()?;
+        }
+        Ok(())
+    }
+}
+
+impl Recorder {
+    fn record_frame(&mut self, world: &World, f: &Frame) -> anyhow::Result<()> {
         let rec = &self.rec;
         rec.set_time_sequence("step", f.step as i64);
         rec.set_duration_secs("sim_time", f.time);
@@ -815,13 +703,12 @@ impl Observer for Recorder {
             .contacts
             .events
             .iter()
-            .map(|e| match e.pair {
-                crate::physics::ContactPairId::Robots(i, j) => {
-                    p((f.positions[i as usize] + f.positions[j as usize]) / 2.0)
-                }
-                crate::physics::ContactPairId::RobotObstacle(i, k) => {
-                    p(world.obstacles[k as usize].nearest_boundary_point(f.positions[i as usize]))
-                }
+            .map(|e| {
+                p(crate::physics::contact_point(
+                    e.pair,
+                    f.positions,
+                    &world.obstacles,
+                ))
             })
             .collect();
         let labels: Vec<String> = f
@@ -873,28 +760,7 @@ impl Observer for Recorder {
         self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64);
         self.scalar("metrics/contacts/started", c.started as f64);
         self.scalar("metrics/penetration/deepest", c.deepest_penetration);
-        if !f.decisions.is_empty() {
-            let n = f.decisions.len() as f64;
-            let it: Vec<u32> = f
-                .decisions
-                .iter()
-                .map(|d| d.diagnostics.iterations)
-                .collect();
-            self.scalar(
-                "metrics/game/iterations_mean",
-                it.iter().map(|&x| x as f64).sum::<f64>() / n,
-            );
-            self.scalar(
-                "metrics/game/iterations_max",
-                it.iter().copied().max().unwrap_or(0) as f64,
-            );
-            let residual = f
-                .decisions
-                .iter()
-                .map(|d| d.diagnostics.nash_residual)
-                .fold(0.0, f64::max);
-            self.scalar("metrics/nash_residual_max", residual);
-        }
+        self.log_reported(f);
         // The rows kept go out as columns; a write failure (a full disk) surfaces here,
         // within FLUSH_EVERY frames of it, and ends the run with an error; the partial file
         // is removed.
@@ -938,109 +804,4 @@ pub fn extent(world: &World) -> (Vec2, Vec2) {
     }
     let margin = 2.0 * world.game.ideal_distance;
     (lo - Vec2::repeat(margin), hi + Vec2::repeat(margin))
-}
-
-/// One series of `curves.rrd`: the mean of a metric over an evaluation's runs of one world
-/// and configuration, per step, with its 95% confidence band.
-pub struct CurveSeries {
-    pub world: String,
-    pub metric: &'static str,
-    /// Entity-path-safe configuration name (`game`, `game_noise0.1`, ...).
-    pub config: String,
-    /// (step, mean, CI half-width).
-    pub points: Vec<(u64, f64, f64)>,
-    /// The configuration's index: its colour, the same in every plot.
-    pub color: usize,
-}
-
-/// Writes an evaluation's curves as a recording: `curves/<world>/<metric>/<config>` (the
-/// mean) with `/ci_low` and `/ci_high` beside it, on the `step` timeline; one plot per world
-/// and metric. Written to a temporary file and renamed into place.
-pub fn write_curves(
-    dest: &Path,
-    worlds: &[String],
-    metrics: &[&str],
-    series: &[CurveSeries],
-) -> anyhow::Result<()> {
-    let tmp = temp_path(dest);
-    let views: Vec<rerun::blueprint::ContainerLike> = worlds
-        .iter()
-        .flat_map(|w| {
-            metrics.iter().map(move |m| {
-                TimeSeriesView::new(format!("{w}: {m}"))
-                    .with_origin(format!("/curves/{w}/{m}"))
-                    .into()
-            })
-        })
-        .collect();
-    let blueprint = Blueprint::new(Grid::new(views).with_grid_columns(metrics.len() as u32))
-        .with_time_panel(TimePanel::new().with_timeline("step"));
-    let rec = rerun::RecordingStreamBuilder::new("gamenav-eval")
-        .with_blueprint(blueprint)
-        .save(&tmp)
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    let result = (|| -> anyhow::Result<()> {
-        rec.send_recording_name("gamenav evaluation curves")?;
-        for s in series {
-            let base = format!("curves/{}/{}/{}", s.world, s.metric, s.config);
-            let color = robot_color(s.color);
-            rec.log_static(
-                base.as_str(),
-                &rerun::SeriesLines::new()
-                    .with_names([s.config.as_str()])
-                    .with_colors([color])
-                    .with_widths([2.0_f32]),
-            )?;
-            for band in ["ci_low", "ci_high"] {
-                rec.log_static(
-                    format!("{base}/{band}"),
-                    &rerun::SeriesLines::new()
-                        .with_names([format!("{} {band}", s.config)])
-                        .with_colors([color])
-                        .with_widths([0.5_f32]),
-                )?;
-            }
-            // One column per series: a chunk each, not a row per step.
-            let points: Vec<&(u64, f64, f64)> = s
-                .points
-                .iter()
-                .filter(|(_, m, h)| m.is_finite() && h.is_finite())
-                .collect();
-            let steps = || {
-                rerun::TimeColumn::new_sequence("step", points.iter().map(|(k, _, _)| *k as i64))
-            };
-            for (path, values) in [
-                (
-                    base.clone(),
-                    points.iter().map(|(_, m, _)| *m).collect::<Vec<f64>>(),
-                ),
-                (
-                    format!("{base}/ci_low"),
-                    points.iter().map(|(_, m, h)| m - h).collect(),
-                ),
-                (
-                    format!("{base}/ci_high"),
-                    points.iter().map(|(_, m, h)| m + h).collect(),
-                ),
-            ] {
-                rec.send_columns(
-                    path,
-                    [steps()],
-                    rerun::Scalars::new(values).columns_of_unit_batches()?,
-                )?;
-            }
-        }
-        rec.flush_blocking()
-            .map_err(|e| anyhow::anyhow!("cannot flush {}: {e}", tmp.display()))?;
-        Ok(())
-    })();
-    drop(rec);
-    match result {
-        Ok(()) => std::fs::rename(&tmp, dest)
-            .with_context(|| format!("cannot move {} to {}", tmp.display(), dest.display())),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
 }

@@ -1,0 +1,240 @@
+//! What an evaluation runs: its worlds, configurations (a built-in method or your own
+//! controller, at a noise level) and instances; shards of it.
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+
+use crate::controller::Method;
+use crate::world::World;
+
+/// Makes the controller of one run of a world (a [`Method`], or a controller of the
+/// library's user: see `examples/custom_controller.rs`).
+pub type ControllerFactory =
+    std::sync::Arc<dyn Fn(&World) -> Box<dyn crate::controller::Controller> + Send + Sync>;
+
+/// One compared configuration: a controller at a sensor-noise level.
+#[derive(Clone)]
+pub struct Config {
+    /// The controller's name in outputs.
+    pub method: String,
+    /// Sensor noise, a fraction of the sensed distance.
+    pub noise: f64,
+    /// Makes the controller; `None` in a plan read back from `plan.txt` (merging needs only
+    /// the names).
+    factory: Option<ControllerFactory>,
+}
+
+impl std::fmt::Debug for Config {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Config")
+            .field("method", &self.method)
+            .field("noise", &self.noise)
+            .finish()
+    }
+}
+
+impl PartialEq for Config {
+    fn eq(&self, o: &Self) -> bool {
+        self.method == o.method && self.noise == o.noise
+    }
+}
+
+impl Config {
+    /// One of the built-in methods at `noise`.
+    pub fn method(method: Method, noise: f64) -> Self {
+        Self {
+            method: method.name().to_owned(),
+            noise,
+            factory: Some(std::sync::Arc::new(move |w: &World| {
+                method.controller(w, crate::controller::Detail::Summary)
+            })),
+        }
+    }
+
+    /// A controller of the library's user, called `name` in the outputs, at `noise`; `make`
+    /// builds it for each run's world. `name` may not be a built-in method's, and must be
+    /// a word (letters, digits, `-`, `_`).
+    pub fn custom(
+        name: &str,
+        noise: f64,
+        make: impl Fn(&World) -> Box<dyn crate::controller::Controller> + Send + Sync + 'static,
+    ) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            !name.is_empty()
+                && name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'),
+            "controller name {name:?}: use letters, digits, '-' and '_' only (it is a CSV field and a file name)"
+        );
+        anyhow::ensure!(
+            Method::parse(name).is_none(),
+            "controller name {name:?} is a built-in method's"
+        );
+        anyhow::ensure!(
+            noise.is_finite() && noise >= 0.0,
+            "noise {noise}: must be finite and non-negative"
+        );
+        Ok(Self {
+            method: name.to_owned(),
+            noise,
+            factory: Some(std::sync::Arc::new(make)),
+        })
+    }
+
+    /// The built-in method this configuration runs, if it is one.
+    pub fn builtin(&self) -> Option<Method> {
+        Method::parse(&self.method)
+    }
+
+    /// The controller for a run of `world`.
+    pub fn controller(
+        &self,
+        world: &World,
+    ) -> anyhow::Result<Box<dyn crate::controller::Controller>> {
+        match &self.factory {
+            Some(f) => Ok(f(world)),
+            None => bail!(
+                "configuration {} has no controller (a plan read back from plan.txt)",
+                self.label()
+            ),
+        }
+    }
+
+    /// Label used in tables and figures, e.g. `game` or `game +10% noise`.
+    pub fn label(&self) -> String {
+        if self.noise > 0.0 {
+            format!("{} +{}% noise", self.method, fmt_num(self.noise * 100.0))
+        } else {
+            self.method.clone()
+        }
+    }
+}
+
+/// The default evaluation: the paper's five methods and ORCA without noise, and the game
+/// with 10% noise (the paper's evaluation plus ORCA).
+pub fn paper_configs() -> Vec<Config> {
+    let mut c: Vec<Config> = Method::ALL
+        .iter()
+        .map(|&m| Config::method(m, 0.0))
+        .collect();
+    c.insert(1, Config::method(Method::Game, 0.1));
+    c
+}
+
+/// The paper worlds, the default of `--worlds`.
+pub const PAPER_WORLDS: [&str; 3] = [
+    "worlds/obstacle_field.ron",
+    "worlds/area_obstacles.ron",
+    "worlds/dynamic_goal.ron",
+];
+
+/// What an evaluation runs.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub worlds: Vec<PathBuf>,
+    pub configs: Vec<Config>,
+    pub runs: u64,
+}
+
+/// One run of the plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunKey {
+    pub world: usize,
+    pub config: usize,
+    pub instance: u64,
+}
+
+impl Plan {
+    /// Every run, world-major, then configuration, then instance.
+    pub fn keys(&self) -> Vec<RunKey> {
+        let mut v = Vec::new();
+        for world in 0..self.worlds.len() {
+            for config in 0..self.configs.len() {
+                for instance in 0..self.runs {
+                    v.push(RunKey {
+                        world,
+                        config,
+                        instance,
+                    });
+                }
+            }
+        }
+        v
+    }
+
+    /// The plan as text: written as `plan.txt`, compared by `merge`.
+    pub fn describe(&self, names: &[String]) -> String {
+        let mut s = String::new();
+        for (path, name) in self.worlds.iter().zip(names) {
+            s += &format!("world {name} {}\n", path.display());
+        }
+        for c in &self.configs {
+            s += &format!("config {} {}\n", c.method, fmt_num(c.noise));
+        }
+        s += &format!("runs {}\n", self.runs);
+        s
+    }
+
+    /// Index of the configuration (method, noise) in the plan.
+    pub(crate) fn config_index(&self, method: &str, noise: f64) -> Option<usize> {
+        self.configs
+            .iter()
+            .position(|c| c.method == method && c.noise == noise)
+    }
+
+    pub(crate) fn parse(text: &str) -> anyhow::Result<Plan> {
+        let mut plan = Plan {
+            worlds: vec![],
+            configs: vec![],
+            runs: 0,
+        };
+        for line in text.lines() {
+            let parts: Vec<&str> = line.split_whitespace().collect();
+            match parts.as_slice() {
+                ["world", _name, path] => plan.worlds.push(PathBuf::from(path)),
+                ["config", m, n] => plan.configs.push(Config {
+                    method: (*m).to_owned(),
+                    noise: n.parse()?,
+                    factory: None,
+                }),
+                ["runs", r] => plan.runs = r.parse()?,
+                _ => bail!("unreadable plan line {line:?}"),
+            }
+        }
+        Ok(plan)
+    }
+}
+
+/// Formats a number the way outputs print it: the shortest text that reads back the same.
+pub fn fmt_num(x: f64) -> String {
+    format!("{x}")
+}
+
+/// `--shard K/N`: the K-th (1-based) of N interleaved shares of the run list.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("{s:?}: expected K/N, e.g. 2/8"))?;
+        let k: u64 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("{s:?}: K is not a number"))?;
+        let n: u64 = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("{s:?}: N is not a number"))?;
+        if n == 0 || k == 0 || k > n {
+            return Err(format!("{s:?}: need 1 <= K <= N"));
+        }
+        Ok(Shard { index: k, count: n })
+    }
+}

@@ -1,0 +1,120 @@
+//! The examples run as a user runs them, and do what they say.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+/// An example's binary, built as a user builds it (`cargo build --example NAME`, in the
+/// profile the tests were built in; `cargo test --all-targets` builds examples only as test
+/// harnesses).
+fn example(name: &str) -> Command {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target/<profile>/deps");
+    let release = dir.file_name().is_some_and(|p| p == "release");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut build = Command::new(cargo);
+    build
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["build", "--quiet", "--example", name]);
+    if release {
+        build.arg("--release");
+    }
+    let status = build.status().expect("cargo runs");
+    assert!(status.success(), "cargo build --example {name} failed");
+    let path: PathBuf = dir.join("examples").join(name);
+    assert!(path.exists(), "{} not built", path.display());
+    Command::new(path)
+}
+
+fn output_of(cmd: &mut Command) -> String {
+    let out = cmd.output().expect("the example runs");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "the example failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+fn world(name: &str) -> String {
+    format!("{}/worlds/{name}.ron", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn minimal_runs_a_world_and_prints_its_summary() {
+    let out = output_of(example("minimal").arg(world("obstacle_field")));
+    assert!(
+        out.contains("world            obstacle_field (12 robots)"),
+        "{out}"
+    );
+    assert!(out.contains("goal             reached at step"), "{out}");
+    assert!(out.contains("ended            goal reached"), "{out}");
+    assert!(out.contains("trajectory hash"), "{out}");
+}
+
+#[test]
+fn observer_writes_one_csv_row_per_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("nn.csv");
+    let out = output_of(example("observer").arg(world("obstacle_field")).arg(&csv));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("step,time,mean_nearest,min_nearest,share_at_R")
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    // Frame 0 and every step after it, in order.
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r[0], k as f64);
+        assert!(
+            r[2] > 0.0 && r[3] > 0.0 && (0.0..=1.0).contains(&r[4]),
+            "{r:?}"
+        );
+        // No two robots closer than a diameter (0.5 m) less the contact tolerance.
+        assert!(r[3] > 0.45, "row {k}: nearest neighbour {} m", r[3]);
+    }
+    assert!(out.contains(&format!("wrote {} rows", rows.len())), "{out}");
+    assert!(rows.len() > 100);
+}
+
+#[test]
+fn custom_controller_is_recorded_and_evaluated_beside_the_game() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = output_of(
+        example("custom_controller")
+            .args(["--runs", "2", "--out"])
+            .arg(dir.path()),
+    );
+    // The single run: a summary under the controller's name, a recording in place.
+    assert!(
+        out.contains("method potential-field") || out.contains("world            obstacle_field"),
+        "{out}"
+    );
+    assert!(dir.path().join("obstacle_field.rrd").exists());
+    // The evaluation: both configurations on every paper world, in the same tables.
+    let runs = std::fs::read_to_string(dir.path().join("eval/runs.csv")).unwrap();
+    for world in ["obstacle_field", "area_obstacles", "dynamic_goal"] {
+        for method in ["game", "potential-field"] {
+            let n = runs
+                .lines()
+                .filter(|l| {
+                    l.starts_with(&format!("{world},")) && l.split(',').nth(2) == Some(method)
+                })
+                .count();
+            assert_eq!(n, 2, "{world} {method}: {runs}");
+        }
+    }
+    // Paired instances: instance k of a world starts the same for both (same world rows
+    // instance column), and the table lists both.
+    let summary = std::fs::read_to_string(dir.path().join("eval/summary.md")).unwrap();
+    assert!(summary.contains("| game | 2 |"), "{summary}");
+    assert!(summary.contains("| potential-field | 2 |"), "{summary}");
+    assert!(out.contains("| potential-field | 2 |"), "{out}");
+    assert!(dir.path().join("eval/figures/obstacle_field.png").exists());
+}
