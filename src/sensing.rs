@@ -330,6 +330,7 @@ pub fn observe_into(
     obs: &mut Observation,
 ) {
     let p = positions[i];
+    obs.sensing_range = sensing_distance;
     obs.position = p;
     obs.velocity = velocities[i];
     obs.goal = robot_goals.map_or(goal, |g| g[i]);

@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 fn random_observation(rng: &mut ChaCha8Rng, neighbours: usize, obstacles: usize) -> Observation {
     let mut pt = |s: f64| v2(rng.random_range(-s..s), rng.random_range(-s..s));
     Observation {
+        sensing_range: 10.0,
         position: pt(1.0),
         neighbours: (0..neighbours).map(|_| pt(3.0)).collect(),
         obstacles: (0..obstacles).map(|_| pt(3.0)).collect(),
@@ -20,10 +21,7 @@ fn random_observation(rng: &mut ChaCha8Rng, neighbours: usize, obstacles: usize)
 #[test]
 fn analytic_gradient_matches_finite_differences() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let params = GameParams {
-        sensing_distance: 10.0,
-        ..GameParams::default()
-    };
+    let params = GameParams::default();
     for _ in 0..200 {
         let n = rng.random_range(0..6);
         let m = rng.random_range(0..4);
@@ -81,6 +79,9 @@ fn lone_robot_without_cohesion_or_obstacle_terms_heads_straight_to_the_goal() {
     }
 }
 
+/// Sensing range of the kinematic tests' robots, m.
+const SENSING: f64 = 4.0;
+
 /// Moves every robot to its chosen strategy, without physics.
 fn kinematic_steps(params: &GameParams, positions: &mut [Vec2], goal: Vec2, steps: usize) {
     for _ in 0..steps {
@@ -91,13 +92,12 @@ fn kinematic_steps(params: &GameParams, positions: &mut [Vec2], goal: Vec2, step
                     neighbours: positions
                         .iter()
                         .enumerate()
-                        .filter(|&(j, q)| {
-                            j != i && (q - positions[i]).norm() <= params.sensing_distance
-                        })
+                        .filter(|&(j, q)| j != i && (q - positions[i]).norm() <= SENSING)
                         .map(|(_, q)| *q)
                         .collect(),
                     obstacles: vec![],
                     goal,
+                    sensing_range: SENSING,
                     ..Default::default()
                 };
                 game::solve(params, &obs, false).0
@@ -279,7 +279,14 @@ fn degenerate_games_stay_finite() {
 fn orca_head_on_both_arrive_without_contact() {
     use gamenav::controller::orca::Orca;
     let params = GameParams::default();
-    let orca = Orca::new(&params, 0.1, 1.0);
+    let orca = Orca::new(
+        gamenav::controller::orca::OrcaParams {
+            radius: params.tau / 2.0,
+            ..Default::default()
+        },
+        0.1,
+        1.0,
+    );
     let mut p = [v2(-5.0, 0.0), v2(5.0, 0.0)];
     let mut v = [Vec2::zeros(); 2];
     let goals = [v2(5.0, 0.0), v2(-5.0, 0.0)];
@@ -321,7 +328,14 @@ fn orca_goes_around_an_obstacle_and_hears_the_noise() {
     use gamenav::controller::orca::Orca;
     use gamenav::geom::Shape;
     let params = GameParams::default();
-    let orca = Orca::new(&params, 0.1, 1.0);
+    let orca = Orca::new(
+        gamenav::controller::orca::OrcaParams {
+            radius: params.tau / 2.0,
+            ..Default::default()
+        },
+        0.1,
+        1.0,
+    );
     let rock = Shape::Disk {
         center: v2(0.0, 0.0),
         radius: 0.5,

@@ -138,10 +138,11 @@ fn random_mutations_never_panic() {
             }
         }
     }
-    // Some mutations (inside comments, say) leave a valid world; most must not.
+    // Some mutations (inside comments, say) leave a valid world; most must not (measured:
+    // 792 of 5,600, 14%).
     eprintln!("{accepted} of {total} mutated files accepted");
     assert!(
-        accepted * 2 < total,
+        accepted * 4 < total,
         "{accepted} of {total} mutated files accepted"
     );
 }

@@ -281,5 +281,5 @@ World(
 "#;
     let w = parse(text);
     assert_eq!(w.game, gamenav::controller::game::GameParams::default());
-    assert_eq!(w.sensor.range, w.game.sensing_distance);
+    assert_eq!(w.sensor.range, 4.0);
 }

@@ -49,8 +49,6 @@ pub struct GameParams {
     pub ideal_distance: f64,
     /// Collision distance tau of the strategy constraints.
     pub tau: f64,
-    /// Sensing distance: which players and obstacles enter a game.
-    pub sensing_distance: f64,
     /// Convergence tolerance of Algorithm 1 (largest strategy change), m.
     pub tolerance: f64,
     /// Iteration bound of Algorithm 1.
@@ -95,7 +93,6 @@ impl Default for GameParams {
             beta3: 0.1,
             ideal_distance: 1.5,
             tau: 0.6,
-            sensing_distance: 4.0,
             tolerance: 1e-3,
             max_iterations: 20,
             action: ActionRule::Clamped,
@@ -424,7 +421,9 @@ impl<'a> Game<'a> {
         soft_from.clear();
         p.push(obs.position);
         p.extend_from_slice(&obs.neighbours);
-        let s2 = params.sensing_distance * params.sensing_distance;
+        // Which players and obstacles player a interacts with: those within the range of the
+        // sensor robot i has, as i sees them.
+        let s2 = obs.sensing_range * obs.sensing_range;
         let n = p.len();
         let reach = params.tau + params.alpha;
         let r2 = reach * reach;

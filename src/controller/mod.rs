@@ -10,8 +10,12 @@ pub mod orca;
 use crate::geom::Vec2;
 
 /// What one robot knows when it decides: its own state, what it senses, the goal.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Observation {
+    /// Range of the sensor this observation came from, m (infinite by default: everything
+    /// given was sensed, and every robot senses every other). The game models its
+    /// neighbours' sensing with it.
+    pub sensing_range: f64,
     /// Own position, m.
     pub position: Vec2,
     /// Own velocity, m/s.
@@ -31,6 +35,22 @@ pub struct Observation {
     /// With per-robot goals, the sensed neighbours' true goals, in the same order (what a
     /// controller may use if the assignment is known; empty with a team goal).
     pub neighbour_goals: Vec<Vec2>,
+}
+
+impl Default for Observation {
+    fn default() -> Self {
+        Self {
+            sensing_range: f64::INFINITY,
+            position: Vec2::zeros(),
+            velocity: Vec2::zeros(),
+            neighbours: Vec::new(),
+            neighbour_velocities: Vec::new(),
+            obstacles: Vec::new(),
+            obstacle_shapes: Vec::new(),
+            goal: Vec2::zeros(),
+            neighbour_goals: Vec::new(),
+        }
+    }
 }
 
 /// What a method reports about one decision beyond the decision itself: its own type (the
@@ -145,6 +165,13 @@ impl Method {
     /// The controller this method runs in `world` (with the world's game parameters,
     /// control period and speed limit), reporting at `detail`.
     pub fn controller(self, world: &crate::world::World, detail: Detail) -> Box<dyn Controller> {
+        if self == Method::Orca {
+            return Box::new(orca::Orca::new(
+                orca::OrcaParams::for_world(world),
+                world.control_period,
+                world.team.max_speed,
+            ));
+        }
         self.controller_for(
             &world.game,
             world.control_period,
@@ -154,7 +181,7 @@ impl Method {
     }
 
     /// The controller this method runs with the game parameters `params` (the baselines
-    /// use alpha, tau and the sensing distance; ORCA tau), heading for its target within
+    /// use alpha and tau; ORCA its defaults with radius tau / 2), heading for its target within
     /// `control_period` s at up to `max_speed` m/s, reporting at `detail`.
     pub fn controller_for(
         self,
@@ -192,7 +219,14 @@ impl Method {
                 control_period,
                 max_speed,
             }),
-            Method::Orca => Box::new(orca::Orca::new(params, control_period, max_speed)),
+            Method::Orca => Box::new(orca::Orca::new(
+                orca::OrcaParams {
+                    radius: params.tau / 2.0,
+                    ..Default::default()
+                },
+                control_period,
+                max_speed,
+            )),
         }
     }
 }

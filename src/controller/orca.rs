@@ -13,18 +13,43 @@ use std::borrow::Cow;
 
 use dodgy_2d::{Agent, AvoidanceOptions, Obstacle};
 
-use super::game::GameParams;
 use super::{Controller, Decision, Observation};
 use crate::geom::{Shape, Vec2};
 
-/// How far ahead ORCA avoids other robots, s.
-pub const TIME_HORIZON: f64 = 5.0;
+/// ORCA's parameters (its own, not the game's).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrcaParams {
+    /// Agent radius, m. Default 0.3; a world's is half its collision distance tau
+    /// ([`OrcaParams::for_world`]), so both methods keep the same margin.
+    pub radius: f64,
+    /// How far ahead ORCA avoids other robots, s. Default 5.
+    pub time_horizon: f64,
+    /// How far ahead ORCA avoids obstacles, s. Default 1.
+    pub obstacle_time_horizon: f64,
+    /// Largest random perturbation of the preferred velocity, m/s. Default 0.01.
+    pub perturbation: f64,
+}
 
-/// How far ahead ORCA avoids obstacles, s.
-pub const OBSTACLE_TIME_HORIZON: f64 = 1.0;
+impl Default for OrcaParams {
+    fn default() -> Self {
+        Self {
+            radius: 0.3,
+            time_horizon: 5.0,
+            obstacle_time_horizon: 1.0,
+            perturbation: 1e-2,
+        }
+    }
+}
 
-/// Largest random perturbation of the preferred velocity, m/s.
-pub const PERTURBATION: f64 = 1e-2;
+impl OrcaParams {
+    /// The defaults with the agent radius of `world`: half its collision distance tau.
+    pub fn for_world(world: &crate::world::World) -> Self {
+        Self {
+            radius: world.game.tau / 2.0,
+            ..Self::default()
+        }
+    }
+}
 
 /// Sides of the polygon that stands for a point obstacle's disk.
 pub const POINT_POLYGON_SIDES: usize = 8;
@@ -32,17 +57,16 @@ pub const POINT_POLYGON_SIDES: usize = 8;
 /// The ORCA controller of one robot.
 #[derive(Clone, Debug)]
 pub struct Orca {
-    /// Agent radius, m: tau / 2.
-    pub radius: f64,
+    pub params: OrcaParams,
     pub max_speed: f64,
     pub control_period: f64,
 }
 
 impl Orca {
-    /// ORCA with the game's collision distance and the team's speed limit.
-    pub fn new(params: &GameParams, control_period: f64, max_speed: f64) -> Self {
+    /// ORCA with `params` and the team's control period and speed limit.
+    pub fn new(params: OrcaParams, control_period: f64, max_speed: f64) -> Self {
         Self {
-            radius: params.tau / 2.0,
+            params,
             max_speed,
             control_period,
         }
@@ -80,7 +104,7 @@ impl Controller for Orca {
         let agent = |position: Vec2, velocity: Vec2| Agent {
             position: g(position),
             velocity: g(velocity),
-            radius: self.radius as f32,
+            radius: self.params.radius as f32,
             avoidance_responsibility: 1.0,
         };
         let me = agent(obs.position, obs.velocity);
@@ -99,10 +123,10 @@ impl Controller for Orca {
         // Full speed at the goal; slower in the last step, so as to stop on it.
         let mut preferred =
             to_goal * (self.max_speed / to_goal.norm().max(1e-12)).min(1.0 / self.control_period);
-        // As RVO2's examples do, a tiny random perturbation (at most PERTURBATION m/s, from
+        // As RVO2's examples do, a tiny random perturbation (at most `perturbation` m/s, from
         // the robot's own stream) breaks perfect symmetries, in which ORCA deadlocks.
         let angle = rand::Rng::random_range(rng, 0.0..std::f64::consts::TAU);
-        let size = rand::Rng::random_range(rng, 0.0..PERTURBATION);
+        let size = rand::Rng::random_range(rng, 0.0..self.params.perturbation);
         preferred += Vec2::new(angle.cos(), angle.sin()) * size;
         let v = me.compute_avoiding_velocity(
             &neighbours,
@@ -111,9 +135,9 @@ impl Controller for Orca {
             self.max_speed as f32,
             self.control_period as f32,
             &AvoidanceOptions {
-                obstacle_margin: self.radius as f32,
-                time_horizon: TIME_HORIZON as f32,
-                obstacle_time_horizon: OBSTACLE_TIME_HORIZON as f32,
+                obstacle_margin: self.params.radius as f32,
+                time_horizon: self.params.time_horizon as f32,
+                obstacle_time_horizon: self.params.obstacle_time_horizon as f32,
             },
         );
         let mut velocity = Vec2::new(v.x as f64, v.y as f64);

@@ -455,7 +455,7 @@ impl World {
             g.beta3,
             g.ideal_distance,
             g.tau,
-            g.sensing_distance,
+            self.sensor.range,
             g.tolerance,
             g.max_iterations,
             g.action

@@ -267,7 +267,6 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         beta3: non_negative("controller.beta3", c.beta3)?,
         ideal_distance: positive("controller.ideal_distance", c.ideal_distance)?,
         tau: non_negative("controller.tau", c.tau)?,
-        sensing_distance: positive("controller.sensing_distance", c.sensing_distance)?,
         tolerance: positive("controller.tolerance", c.tolerance)?,
         max_iterations: match c.max_iterations {
             1..=1000 => c.max_iterations as u32,
@@ -317,12 +316,15 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
             ),
         );
     }
-    if game.sensing_distance <= game.ideal_distance {
+    let sensor = Sensor {
+        range: positive("controller.sensing_distance", c.sensing_distance)?,
+    };
+    if sensor.range <= game.ideal_distance {
         return bad(
             "controller.sensing_distance",
             format!(
                 "{} must exceed controller.ideal_distance = {}: robots at the ideal distance must sense each other",
-                game.sensing_distance, game.ideal_distance
+                sensor.range, game.ideal_distance
             ),
         );
     }
@@ -381,9 +383,7 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         goal,
         reach_threshold,
         obstacles,
-        sensor: Sensor {
-            range: game.sensing_distance,
-        },
+        sensor,
         method,
         game,
         randomize,
