@@ -19,9 +19,8 @@ const OMEGA: f64 = 0.6;
 /// preconditioner stays symmetric positive definite for any positive scale (the correction
 /// is scale x P C P^T with C symmetric positive definite, so the cycle's error propagation
 /// stays below one in the A-norm). 1.8 cuts the LOBPCG iterations by a quarter to a third
-/// from 3,000 robots up (`cargo test --release --lib lambda2_preconditioners -- --nocapture`:
-/// 10,000 robots cold 127 -> 90, 3,000 69 -> 56; 10,000 warm-started from frame to frame of
-/// a drifting swarm, median 91 -> 64), and a little at 300 to 1,500 (27 -> 26, 37 -> 34).
+/// on large teams (PERFORMANCE.md; `cargo test --release --lib lambda2_preconditioners --
+/// --nocapture`).
 const COARSE_CORRECTION: f64 = 1.8;
 
 /// A symmetric sparse matrix in compressed rows, with its diagonal apart.

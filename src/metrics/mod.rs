@@ -339,8 +339,8 @@ pub fn connectivity(positions: &[Vec2], range: f64) -> f64 {
 }
 
 /// Team sizes up to which lambda2 comes from the dense eigendecomposition; above, from the
-/// sparse solver. Measured (`cargo test --release --lib lambda2_timing -- --nocapture`):
-/// the two cost the same near 60 robots on this machine.
+/// sparse solver (the two cost the same near 60 robots: `cargo test --release --lib
+/// lambda2_timing -- --nocapture`).
 pub const DENSE_CONNECTIVITY_MAX: usize = 64;
 
 /// The sparse solver stops when the eigen-residual |L x - theta x| is below this fraction of
@@ -564,13 +564,9 @@ fn lobpcg_lambda2(graph: &Neighbours, x: &mut Vec<f64>, work: &mut LobpcgWork) -
 }
 
 /// Team size from which the sparse solver's preconditioner is the aggregation multigrid
-/// V-cycle of L + sigma I (`metrics/amg.rs`) instead of the diagonal (Jacobi). Cold, the
-/// multigrid one needs 4 to 17 times fewer iterations from 300 robots up
-/// (`cargo test --release --lib lambda2_preconditioners -- --nocapture`). Only frames whose
-/// graph changed are solved: in the 1,000-robot bench swarm over 60 simulated s, 304 of 600
-/// frames, warm-started, in 108 iterations each with Jacobi and 20 with multigrid (the run
-/// took 1.51 s against 1.38 s, medians of five alternated); at 400 robots 1.13 s against
-/// 1.08 s; at 10,000 multigrid cuts the iterations tenfold.
+/// V-cycle of L + sigma I (`metrics/amg.rs`) instead of the diagonal (Jacobi): from here
+/// it needs several times fewer iterations and the frame costs less (measured in
+/// PERFORMANCE.md; `cargo test --release --lib lambda2_preconditioners -- --nocapture`).
 pub const MULTIGRID_FROM: usize = 400;
 
 /// [`lobpcg_lambda2`] with the multigrid preconditioner or the Jacobi one.
