@@ -100,6 +100,30 @@ enum Command {
         /// Do not record the game's internals.
         #[arg(long)]
         no_internals: bool,
+        /// Also stream the run live to a Rerun Viewer (or gRPC server) at URL, beside the
+        /// recording file (Rerun's --connect) [default URL:
+        /// rerun+http://127.0.0.1:9876/proxy]. A Viewer that is not there or goes away is
+        /// said once on stderr; the run goes on and the file is complete.
+        #[arg(long, value_name = "URL", num_args = 0..=1,
+              default_missing_value = gamenav::record::live::DEFAULT_CONNECT_URL,
+              conflicts_with_all = ["spawn", "stdout"])]
+        connect: Option<String>,
+        /// Start a Rerun Viewer (the `rerun` binary on PATH) and stream the run live to it,
+        /// beside the recording file (Rerun's --spawn).
+        #[arg(long, conflicts_with = "stdout")]
+        spawn: bool,
+        /// Stream the recording to the standard output as well (Rerun's --stdout), e.g.
+        /// `gamenav run --stdout | rerun -`; the summary then goes to stderr.
+        #[arg(long, short = 'o')]
+        stdout: bool,
+        /// The recording file (Rerun's --save; the same as --out).
+        #[arg(long, value_name = "FILE", conflicts_with = "out")]
+        save: Option<PathBuf>,
+        /// Pace the run so that simulated time advances at FACTOR times wall time [default
+        /// FACTOR: 1], for watching it live; without it the run goes as fast as it can.
+        #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1",
+              value_parser = parse_factor)]
+        realtime: Option<f64>,
     },
     /// Evaluate methods over randomised instances of worlds, in parallel, and write
     /// runs.csv, contacts.csv, curves.csv, summary.md and figures into DIR.
@@ -182,6 +206,15 @@ enum Command {
         /// World file (RON).
         world: PathBuf,
     },
+}
+
+fn parse_factor(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= 1e6 => Ok(x),
+        _ => Err(format!(
+            "{s:?}: the real-time factor must be above 0 and at most 1000000"
+        )),
+    }
 }
 
 fn parse_seconds(s: &str) -> Result<f64, String> {
@@ -377,7 +410,25 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             reproduce,
             internals,
             no_internals,
+            connect,
+            spawn,
+            stdout,
+            save,
+            realtime,
         } => {
+            let out = out.or(save);
+            if stdout && std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+                return Err(BadArgument(
+                    "--stdout writes the recording's bytes to the standard output: pipe it into a Viewer, e.g. `gamenav run --stdout | rerun -`".into(),
+                )
+                .into());
+            }
+            let live = match (connect, spawn, stdout) {
+                (Some(url), _, _) => Some(gamenav::record::live::Live::Connect(url)),
+                (None, true, _) => Some(gamenav::record::live::Live::Spawn),
+                (None, false, true) => Some(gamenav::record::live::Live::Stdout),
+                (None, false, false) => None,
+            };
             // The run: from the world file and the flags, or as a recording describes it.
             let (spec, mut w, reproduced_from) = match &reproduce {
                 Some(rrd) => {
@@ -449,7 +500,9 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             };
             let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
             options.internals = (options.internals || internals) && !no_internals;
-            let detail = if recording.is_some() && options.internals {
+            options.live = live;
+            let recorded = recording.is_some() || options.live.is_some();
+            let detail = if recorded && options.internals {
                 gamenav::controller::Detail::Internals
             } else {
                 gamenav::controller::Detail::Summary
@@ -457,8 +510,12 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             options.spec = Some(spec);
             let mut recorder = match &recording {
                 Some(path) => Some(gamenav::record::Recorder::create(path, &w, &options)?),
+                None if options.live.is_some() => {
+                    Some(gamenav::record::Recorder::live_only(&w, &options)?)
+                }
                 None => None,
             };
+            let mut pace = realtime.map(gamenav::sim::RealTime::new);
             let stop = StopToken::new();
             let on_signal = stop.clone();
             let _ = ctrlc::set_handler(move || on_signal.stop());
@@ -481,11 +538,22 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             if strict {
                 run = run.observer(&mut strict_check);
             }
+            if let Some(p) = pace.as_mut() {
+                run = run.observer(p);
+            }
             if let Some(n) = steps {
                 run = run.steps(n);
             }
             let outcome = run.run()?.ok()?;
-            println!("{summary}");
+            // With the recording streamed to stdout, the summary goes to stderr.
+            let say = |line: &str| {
+                if stdout {
+                    eprintln!("{line}");
+                } else {
+                    println!("{line}");
+                }
+            };
+            say(&summary.to_string());
             if let (Some(path), Some(row)) = (csv, row) {
                 let text = format!("{}\n{}\n", eval::table::HEADER, row.record().to_csv());
                 std::fs::write(&path, text)
@@ -493,12 +561,12 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             }
             if let Some(path) = recording {
                 let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-                println!(
+                say(&format!(
                     "recording        {} ({:.1} kB); open it with: rerun {}",
                     path.display(),
                     size as f64 / 1e3,
                     path.display()
-                );
+                ));
             }
             if outcome.end.is_early() {
                 eprintln!(

@@ -23,6 +23,7 @@ use crate::world::{Goal, World};
 
 mod blueprint;
 mod curves;
+pub mod live;
 mod spec;
 
 pub use blueprint::{blueprint, robot_color};
@@ -50,6 +51,8 @@ pub struct RecordOptions {
     pub internals: bool,
     /// The run's description, stored as a recording property (for `run --reproduce`).
     pub spec: Option<RunSpec>,
+    /// A live sink beside the file (a Viewer, or the standard output).
+    pub live: Option<live::Live>,
 }
 
 impl RecordOptions {
@@ -59,6 +62,7 @@ impl RecordOptions {
             trail: default_trail(robots),
             internals: robots <= INTERNALS_MAX_ROBOTS,
             spec: None,
+            live: None,
         }
     }
 }
@@ -78,6 +82,13 @@ pub struct Recorder {
     rec: rerun::RecordingStream,
     tmp: PathBuf,
     dest: PathBuf,
+    /// Whether a file is written (not for a live view alone, `run --no-record --connect`).
+    file: bool,
+    /// Whether a live sink is attached (the rows then go out at least every
+    /// [`LIVE_EVERY`]).
+    live: bool,
+    /// When the kept rows were last sent.
+    last_sent: std::time::Instant,
     trail: VecDeque<Vec<[f32; 2]>>,
     trail_len: usize,
     colors: Vec<rerun::Color>,
@@ -217,6 +228,10 @@ struct Internals {
 /// sending as columns go out then too).
 const FLUSH_EVERY: u64 = 100;
 
+/// Wall time between the sends of the kept rows to a live view at most (20 updates a
+/// second).
+const LIVE_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// Robot positions kept for sending at most (2 MB; 26 frames of 10,000 robots).
 const PENDING_POSITIONS_MAX: usize = 1 << 18;
 
@@ -237,14 +252,65 @@ pub fn temp_path(dest: &Path) -> PathBuf {
 }
 
 impl Recorder {
-    /// Opens the temporary file beside `dest` and logs the static parts of `world`.
+    /// Opens the temporary file beside `dest` (and the live sink of `options`, if any) and
+    /// logs the static parts of `world`.
     pub fn create(dest: &Path, world: &World, options: &RecordOptions) -> anyhow::Result<Self> {
+        Self::open(Some(dest), world, options)
+    }
+
+    /// A recorder that streams to the live sink of `options` alone, writing no file.
+    pub fn live_only(world: &World, options: &RecordOptions) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            options.live.is_some(),
+            "a live-only recorder needs a live sink"
+        );
+        Self::open(None, world, options)
+    }
+
+    fn open(dest: Option<&Path>, world: &World, options: &RecordOptions) -> anyhow::Result<Self> {
         let trail_len = options.trail;
-        let tmp = temp_path(dest);
-        let rec = rerun::RecordingStreamBuilder::new("gamenav")
-            .with_blueprint(blueprint())
-            .save(&tmp)
-            .with_context(|| format!("cannot write recording {}", tmp.display()))?;
+        let tmp = dest.map(temp_path).unwrap_or_default();
+        let builder = rerun::RecordingStreamBuilder::new("gamenav").with_blueprint(blueprint());
+        let rec = match (&options.live, dest) {
+            (None, _) => builder
+                .save(&tmp)
+                .with_context(|| format!("cannot write recording {}", tmp.display()))?,
+            (Some(live), _) => {
+                // One stream, both sinks: the blueprint and everything after it reach the
+                // live view as they reach the file.
+                // The live sink first: a Viewer that cannot be started stops the run before
+                // any file is made.
+                let mut sinks: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
+                match live {
+                    live::Live::Connect(url) => {
+                        if let Some(s) = live::LiveSink::connect(url)? {
+                            sinks.push(Box::new(s));
+                        }
+                    }
+                    live::Live::Spawn => {
+                        let url = live::spawn_viewer()?;
+                        if let Some(s) = live::LiveSink::connect(&url)? {
+                            sinks.push(Box::new(s));
+                        }
+                    }
+                    live::Live::Stdout => sinks
+                        .push(Box::new(rerun::sink::FileSink::stdout().context(
+                            "cannot stream the recording to the standard output",
+                        )?)),
+                }
+                if dest.is_some() {
+                    sinks.insert(
+                        0,
+                        Box::new(rerun::sink::FileSink::new(&tmp).with_context(|| {
+                            format!("cannot write recording {}", tmp.display())
+                        })?),
+                    );
+                }
+                let rec = builder.buffered()?;
+                rec.set_sinks(sinks);
+                rec
+            }
+        };
         // The recording's clocks are `step` and `sim_time`; the wall clock of each log call
         // (`log_time`) would add 8 bytes to every row and say nothing about the run.
         rec.set_log_time_enabled(false);
@@ -252,7 +318,10 @@ impl Recorder {
         let r = Self {
             rec,
             tmp,
-            dest: dest.to_owned(),
+            dest: dest.map(Path::to_owned).unwrap_or_default(),
+            file: dest.is_some(),
+            live: options.live.is_some(),
+            last_sent: std::time::Instant::now(),
             trail: VecDeque::with_capacity(trail_len + 1),
             trail_len,
             colors: (0..n).map(robot_color).collect(),
@@ -420,6 +489,9 @@ impl Recorder {
             &mut self.rec,
             rerun::RecordingStream::disabled(),
         ));
+        if !self.file {
+            return Ok(self.dest.clone());
+        }
         std::fs::rename(&self.tmp, &self.dest).with_context(|| {
             format!(
                 "cannot move recording {} to {}",
@@ -480,7 +552,9 @@ impl Recorder {
             &mut self.rec,
             rerun::RecordingStream::disabled(),
         ));
-        let _ = std::fs::remove_file(&self.tmp);
+        if self.file {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
     }
 
     /// The internals of this frame's decisions, made from the previous frame's positions
@@ -766,11 +840,17 @@ impl Recorder {
         // is removed.
         if f.step > 0 && f.step.is_multiple_of(FLUSH_EVERY) {
             self.pending.send(&self.rec)?;
+            self.last_sent = std::time::Instant::now();
             self.flush()
                 .with_context(|| format!("at step {}", f.step))?;
-        } else if self.pending.positions.len() >= PENDING_POSITIONS_MAX {
-            // A large team's rows go out sooner, so they never take much memory.
+        } else if (self.live && self.last_sent.elapsed() >= LIVE_EVERY)
+            || self.pending.positions.len() >= PENDING_POSITIONS_MAX
+        {
+            // A live view gets the rows at least every LIVE_EVERY of wall time (every
+            // frame of a run paced to real time; a fast run's in batches, which cost far
+            // less); a large team's rows go out sooner, so they never take much memory.
             self.pending.send(&self.rec)?;
+            self.last_sent = std::time::Instant::now();
         }
         Ok(())
     }

@@ -369,3 +369,37 @@ impl Simulation {
         }
     }
 }
+
+/// Paces a run so that simulated time advances at `factor` times wall time (for watching a
+/// run live): an observer that waits, at each frame, until the frame's time is due.
+#[derive(Debug)]
+pub struct RealTime {
+    factor: f64,
+    start: Option<std::time::Instant>,
+}
+
+impl RealTime {
+    /// Simulated time at `factor` times wall time (1: real time).
+    pub fn new(factor: f64) -> Self {
+        Self {
+            factor,
+            start: None,
+        }
+    }
+}
+
+impl Observer for RealTime {
+    fn on_start(&mut self, _run: &RunInfo) -> anyhow::Result<()> {
+        self.start = Some(std::time::Instant::now());
+        Ok(())
+    }
+
+    fn on_frame(&mut self, _run: &RunInfo, frame: &Frame) -> anyhow::Result<Flow> {
+        let start = *self.start.get_or_insert_with(std::time::Instant::now);
+        let due = std::time::Duration::from_secs_f64(frame.time / self.factor);
+        if let Some(wait) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        Ok(Flow::Continue)
+    }
+}
