@@ -290,3 +290,28 @@ fn ctrl_c_ends_a_live_run_cleanly_with_the_file_verified() {
     verify(&tools, &file);
     server.stop("-INT");
 }
+
+#[test]
+fn a_connect_url_that_is_not_one_is_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = gamenav()
+        .args([
+            "run",
+            &world(),
+            "--steps",
+            "5",
+            "--connect",
+            "127.0.0.1:9876",
+            "--out",
+        ])
+        .arg(dir.path().join("file.rrd"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("rerun+http://127.0.0.1:9876/proxy"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
