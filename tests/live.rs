@@ -315,3 +315,44 @@ fn a_connect_url_that_is_not_one_is_bad_input() {
     );
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn no_record_with_connect_streams_the_live_view_alone() {
+    let Some(tools) = rerun_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let live = dir.path().join("live.rrd");
+    let server = Server::start(&tools, &live);
+    let out = gamenav()
+        .current_dir(dir.path())
+        .args([
+            "run",
+            &world(),
+            "--steps",
+            "30",
+            "--no-record",
+            "--connect",
+            &server.url(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!stdout.contains("recording "), "no file is named: {stdout}");
+    std::thread::sleep(Duration::from_millis(500));
+    server.stop("-INT");
+    // Only the server's file exists: gamenav wrote none (nor a partial one).
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("live.rrd")]);
+    let text = tools.python(FRAMES, [&live]);
+    assert!(
+        text.contains("\"30\""),
+        "the live view got the last frame: {text}"
+    );
+}
