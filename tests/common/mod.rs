@@ -215,10 +215,21 @@ pub fn run_method(
     observers: &mut [&mut dyn Observer],
 ) -> anyhow::Result<Summary> {
     let mut summary = Summary::default();
-    let mut b = Simulation::builder(world)
+    let b = Simulation::builder(world)
         .method(method)
         .noise(noise)
         .observer(&mut summary);
+    finish(b, steps, observers)?;
+    Ok(summary)
+}
+
+/// Runs `b` for `steps` (its world's limit when `None`) with `observers` added; an error if
+/// the run fails.
+fn finish<'o>(
+    mut b: gamenav::sim::Builder<'o>,
+    steps: Option<u64>,
+    observers: &'o mut [&mut dyn Observer],
+) -> anyhow::Result<()> {
     if let Some(n) = steps {
         b = b.steps(n);
     }
@@ -226,7 +237,7 @@ pub fn run_method(
         b = b.observer(&mut **o);
     }
     b.run()?.ok()?;
-    Ok(summary)
+    Ok(())
 }
 
 /// [`run_world`], recorded to `rrd` with the team size's default layers (the game's
@@ -246,16 +257,10 @@ pub fn record_world(
     let mut recorder = gamenav::record::Recorder::create(rrd, &world, &options)?;
     let mut summary = Summary::default();
     let controller = world.method.controller(&world, detail);
-    let mut b = Simulation::builder(world)
+    let b = Simulation::builder(world)
         .controller(controller)
         .observer(&mut summary)
         .observer(&mut recorder);
-    if let Some(n) = steps {
-        b = b.steps(n);
-    }
-    for o in observers.iter_mut() {
-        b = b.observer(&mut **o);
-    }
-    b.run()?.ok()?;
+    finish(b, steps, observers)?;
     Ok(summary)
 }
