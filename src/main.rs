@@ -424,13 +424,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 .into());
             }
             if let Some(url) = &connect {
-                url.parse::<rerun::external::re_uri::ProxyUri>()
-                    .map_err(|e| {
-                        BadArgument(format!(
-                            "--connect {url:?}: not a Rerun gRPC URL ({e}); expected e.g. {}",
-                            gamenav::record::live::DEFAULT_CONNECT_URL
-                        ))
-                    })?;
+                gamenav::record::live::parse_url(url).map_err(BadArgument)?;
             }
             let live = match (connect, spawn, stdout) {
                 (Some(url), _, _) => Some(gamenav::record::live::Live::Connect(url)),

@@ -229,11 +229,6 @@ impl Summary {
             && self.stats.steps >= self.max_steps
             && self.stopped.is_none()
     }
-
-    /// The trajectory hash (see [`RunStats::trajectory_hash`]).
-    pub fn trajectory_hash(&self) -> u64 {
-        self.stats.trajectory_hash
-    }
 }
 
 impl Observer for Summary {

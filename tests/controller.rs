@@ -277,16 +277,9 @@ fn degenerate_games_stay_finite() {
 /// the game's collision distance minus what one control step of f32 rounding allows.
 #[test]
 fn orca_head_on_both_arrive_without_contact() {
-    use gamenav::controller::orca::Orca;
+    use gamenav::controller::orca::{Orca, OrcaParams};
     let params = GameParams::default();
-    let orca = Orca::new(
-        gamenav::controller::orca::OrcaParams {
-            radius: params.tau / 2.0,
-            ..Default::default()
-        },
-        0.1,
-        1.0,
-    );
+    let orca = Orca::new(OrcaParams::for_tau(params.tau), 0.1, 1.0);
     let mut p = [v2(-5.0, 0.0), v2(5.0, 0.0)];
     let mut v = [Vec2::zeros(); 2];
     let goals = [v2(5.0, 0.0), v2(-5.0, 0.0)];
@@ -325,17 +318,10 @@ fn orca_head_on_both_arrive_without_contact() {
 /// ORCA keeps the obstacle's polygon at its margin, and sensor noise moves its answer.
 #[test]
 fn orca_goes_around_an_obstacle_and_hears_the_noise() {
-    use gamenav::controller::orca::Orca;
+    use gamenav::controller::orca::{Orca, OrcaParams};
     use gamenav::geom::Shape;
     let params = GameParams::default();
-    let orca = Orca::new(
-        gamenav::controller::orca::OrcaParams {
-            radius: params.tau / 2.0,
-            ..Default::default()
-        },
-        0.1,
-        1.0,
-    );
+    let orca = Orca::new(OrcaParams::for_tau(params.tau), 0.1, 1.0);
     let rock = Shape::Disk {
         center: v2(0.0, 0.0),
         radius: 0.5,

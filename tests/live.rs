@@ -108,6 +108,21 @@ fn world() -> String {
         .to_string()
 }
 
+/// `gamenav run` of the default world with `args`, recording to `file` and streaming to
+/// `server`, started in the background with its output piped.
+fn live_run(args: &[&str], file: &Path, server: &Server) -> Child {
+    gamenav()
+        .args(["run", &world()])
+        .args(args)
+        .arg("--out")
+        .arg(file)
+        .args(["--connect", &server.url()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 fn verify(tools: &RerunTools, rrd: &Path) {
     let v = Command::new(&tools.rerun)
         .args(["rrd", "verify"])
@@ -163,22 +178,7 @@ fn a_viewer_that_goes_away_does_not_fail_the_run() {
     let (file, live) = (dir.path().join("file.rrd"), dir.path().join("live.rrd"));
     let server = Server::start(&tools, &live);
     // 30 simulated s at 15 times real time: 2 s of wall time, of which the server sees 0.7.
-    let run = gamenav()
-        .args([
-            "run",
-            &world(),
-            "--steps",
-            "300",
-            "--realtime",
-            "15",
-            "--out",
-        ])
-        .arg(&file)
-        .args(["--connect", &server.url()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let run = live_run(&["--steps", "300", "--realtime", "15"], &file, &server);
     std::thread::sleep(Duration::from_millis(700));
     server.stop("-KILL");
     let start = Instant::now();
@@ -269,14 +269,7 @@ fn ctrl_c_ends_a_live_run_cleanly_with_the_file_verified() {
     let (file, live) = (dir.path().join("file.rrd"), dir.path().join("live.rrd"));
     let server = Server::start(&tools, &live);
     // Real time: the run would take 90 s.
-    let run = gamenav()
-        .args(["run", &world(), "--realtime", "--out"])
-        .arg(&file)
-        .args(["--connect", &server.url()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let run = live_run(&["--realtime"], &file, &server);
     std::thread::sleep(Duration::from_millis(1500));
     let _ = Command::new("kill")
         .args(["-INT", &run.id().to_string()])

@@ -165,13 +165,6 @@ impl Method {
     /// The controller this method runs in `world` (with the world's game parameters,
     /// control period and speed limit), reporting at `detail`.
     pub fn controller(self, world: &crate::world::World, detail: Detail) -> Box<dyn Controller> {
-        if self == Method::Orca {
-            return Box::new(orca::Orca::new(
-                orca::OrcaParams::for_world(world),
-                world.control_period,
-                world.team.max_speed,
-            ));
-        }
         self.controller_for(
             &world.game,
             world.control_period,
@@ -220,10 +213,7 @@ impl Method {
                 max_speed,
             }),
             Method::Orca => Box::new(orca::Orca::new(
-                orca::OrcaParams {
-                    radius: params.tau / 2.0,
-                    ..Default::default()
-                },
+                orca::OrcaParams::for_tau(params.tau),
                 control_period,
                 max_speed,
             )),

@@ -20,7 +20,7 @@ use crate::geom::{Shape, Vec2};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OrcaParams {
     /// Agent radius, m. Default 0.3; a world's is half its collision distance tau
-    /// ([`OrcaParams::for_world`]), so both methods keep the same margin.
+    /// ([`OrcaParams::for_tau`]), so both methods keep the same margin.
     pub radius: f64,
     /// How far ahead ORCA avoids other robots, s. Default 5.
     pub time_horizon: f64,
@@ -42,10 +42,10 @@ impl Default for OrcaParams {
 }
 
 impl OrcaParams {
-    /// The defaults with the agent radius of `world`: half its collision distance tau.
-    pub fn for_world(world: &crate::world::World) -> Self {
+    /// The defaults with the agent radius for the collision distance `tau`: tau / 2.
+    pub fn for_tau(tau: f64) -> Self {
         Self {
-            radius: world.game.tau / 2.0,
+            radius: tau / 2.0,
             ..Self::default()
         }
     }

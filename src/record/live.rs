@@ -28,6 +28,15 @@ pub enum Live {
     Stdout,
 }
 
+/// `url` as a Rerun gRPC address, or a message saying what one looks like.
+pub fn parse_url(url: &str) -> Result<rerun::external::re_uri::ProxyUri, String> {
+    url.parse().map_err(|e| {
+        format!(
+            "--connect {url:?}: not a Rerun gRPC URL ({e}); expected e.g. {DEFAULT_CONNECT_URL}"
+        )
+    })
+}
+
 /// Starts the Viewer for [`Live::Spawn`]: a clear error, naming how to install it, when the
 /// `rerun` binary is not on PATH.
 pub fn spawn_viewer() -> anyhow::Result<String> {
@@ -57,12 +66,7 @@ impl LiveSink {
     /// Connects to `url`, waiting up to [`CONNECT_WAIT`]; `None` (said on stderr) when no
     /// Viewer answers.
     pub fn connect(url: &str) -> anyhow::Result<Option<Self>> {
-        let uri: rerun::external::re_uri::ProxyUri = url.parse().map_err(|e| {
-            anyhow::anyhow!(
-                "--connect {url:?}: not a Rerun gRPC URL ({e}); expected e.g. {DEFAULT_CONNECT_URL}"
-            )
-        })?;
-        let inner = GrpcSink::new(uri);
+        let inner = GrpcSink::new(parse_url(url).map_err(anyhow::Error::msg)?);
         let start = Instant::now();
         loop {
             match inner.status() {

@@ -271,32 +271,31 @@ impl Recorder {
         let trail_len = options.trail;
         let tmp = dest.map(temp_path).unwrap_or_default();
         let builder = rerun::RecordingStreamBuilder::new("gamenav").with_blueprint(blueprint());
-        let rec = match (&options.live, dest) {
-            (None, _) => builder
+        let rec = match &options.live {
+            None => builder
                 .save(&tmp)
                 .with_context(|| format!("cannot write recording {}", tmp.display()))?,
-            (Some(live), _) => {
+            Some(live) => {
                 // One stream, both sinks: the blueprint and everything after it reach the
                 // live view as they reach the file.
                 // The live sink first: a Viewer that cannot be started stops the run before
                 // any file is made.
                 let mut sinks: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
-                match live {
-                    live::Live::Connect(url) => {
-                        if let Some(s) = live::LiveSink::connect(url)? {
-                            sinks.push(Box::new(s));
-                        }
+                let url = match live {
+                    live::Live::Connect(url) => Some(url.clone()),
+                    live::Live::Spawn => Some(live::spawn_viewer()?),
+                    live::Live::Stdout => {
+                        sinks
+                            .push(Box::new(rerun::sink::FileSink::stdout().context(
+                                "cannot stream the recording to the standard output",
+                            )?));
+                        None
                     }
-                    live::Live::Spawn => {
-                        let url = live::spawn_viewer()?;
-                        if let Some(s) = live::LiveSink::connect(&url)? {
-                            sinks.push(Box::new(s));
-                        }
-                    }
-                    live::Live::Stdout => sinks
-                        .push(Box::new(rerun::sink::FileSink::stdout().context(
-                            "cannot stream the recording to the standard output",
-                        )?)),
+                };
+                if let Some(url) = url
+                    && let Some(s) = live::LiveSink::connect(&url)?
+                {
+                    sinks.push(Box::new(s));
                 }
                 if dest.is_some() {
                     sinks.insert(
@@ -502,11 +501,6 @@ impl Recorder {
         Ok(self.dest.clone())
     }
 
-    /// Where the recording goes once finished.
-    pub fn path(&self) -> &Path {
-        &self.dest
-    }
-
     /// The full paths and the final flush.
     fn finish_inner(&mut self) -> anyhow::Result<()> {
         let Some((step, time)) = self.pending.now else {
@@ -669,9 +663,11 @@ impl Recorder {
                 }
             };
             let (_, mean_path, max_path) = &self.reported[k];
-            let (mean_path, max_path) = (mean_path.clone(), max_path.clone());
-            self.scalar(&mean_path, sum / count as f64);
-            self.scalar(&max_path, max);
+            for (path, x) in [(mean_path, sum / count as f64), (max_path, max)] {
+                if x.is_finite() {
+                    self.pending.scalar(path, x);
+                }
+            }
         }
     }
 

@@ -251,7 +251,7 @@ impl Split for Serial<'_, '_, '_> {
         n: usize,
         rows: &(dyn Fn(Range<usize>) -> NeighbourRows + Sync),
     ) -> Vec<NeighbourRows> {
-        vec![rows(0..n)]
+        sensing::InOrder.rows(n, rows)
     }
 }
 
@@ -308,7 +308,7 @@ impl Split for Pool<'_, '_, '_> {
         rows: &(dyn Fn(Range<usize>) -> NeighbourRows + Sync),
     ) -> Vec<NeighbourRows> {
         if n < PARALLEL_NEIGHBOURS_FROM && !self.forced {
-            return vec![rows(0..n)];
+            return sensing::InOrder.rows(n, rows);
         }
         use rayon::prelude::*;
         let floor = if self.forced { 16 } else { 256 };
