@@ -91,11 +91,13 @@ fn custom_controller_is_recorded_and_evaluated_beside_the_game() {
             .args(["--runs", "2", "--out"])
             .arg(dir.path()),
     );
-    // The single run: a summary under the controller's name, a recording in place.
+    // The single run: its summary shows what the method reports and nothing it does not
+    // (a potential field plays no game), and its recording is in place.
     assert!(
-        out.contains("method potential-field") || out.contains("world            obstacle_field"),
+        out.contains("world            obstacle_field (12 robots)"),
         "{out}"
     );
+    assert!(!out.contains("games            "), "a games line: {out}");
     assert!(dir.path().join("obstacle_field.rrd").exists());
     // The evaluation: both configurations on every paper world, in the same tables.
     let runs = std::fs::read_to_string(dir.path().join("eval/runs.csv")).unwrap();
