@@ -1,12 +1,13 @@
 //! The cost of one robot's game, without physics or scheduling: `cargo bench --bench game
 //! [-- N]` takes the observations of the N-robot bench swarm (default 1,000) at step 30 and
-//! times the game controller's decision on each, 15 rounds of 10 with the estimated
-//! neighbour strategies kept in the decisions and 15 without (alternated); prints the median
-//! and the fastest round of each, in nanoseconds per decision. Under `cargo test` (no
+//! times the game controller's decision on each, 15 rounds of 10 of each of three settings,
+//! alternated: as shipped (the estimated neighbour strategies kept and the Nash gap
+//! measured), without the gap, and without either; prints the median and the fastest round
+//! of each, in nanoseconds per decision. Under `cargo test` (no
 //! `--bench` argument) it makes one short round of each, as a check that it still runs.
 
-use gamenav::controller::game::GameDiagnostics;
-use gamenav::controller::{Detail, Method, Observation};
+use gamenav::controller::game::{GameController, GameDiagnostics};
+use gamenav::controller::{Controller, Observation};
 use gamenav::sim::{Flow, Frame, Observer, RunInfo, Simulation};
 
 /// Every robot's observation at one frame.
@@ -53,31 +54,50 @@ fn main() {
         .observer(&mut grab)
         .run()
         .expect("the run");
-    let controllers = [
-        Method::Game.controller(&w, Detail::Internals),
-        Method::Game.controller(&w, Detail::Summary),
+    let shipped = GameController::new(w.game.clone(), w.control_period, w.team.max_speed);
+    let settings = [
+        ("as shipped", shipped.clone()),
+        (
+            "without the gap",
+            GameController {
+                measure_gap: false,
+                ..shipped.clone()
+            },
+        ),
+        (
+            "without the gap and the estimates",
+            GameController {
+                measure_gap: false,
+                keep_estimates: false,
+                ..shipped
+            },
+        ),
     ];
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-    // Rounds alternate between decisions that keep the estimated neighbour strategies (as
-    // for a recording of the game's internals) and decisions without them (headless runs).
-    let mut times = [Vec::new(), Vec::new()];
-    for round in 0..2 * rounds {
-        let keep = round % 2 == 0;
-        let controller = &controllers[usize::from(!keep)];
+    let mut times = vec![Vec::new(); settings.len()];
+    for round in 0..settings.len() * rounds {
+        let k = round % settings.len();
+        let controller = &settings[k].1;
         let start = std::time::Instant::now();
         for _ in 0..per_round {
             for o in &grab.observations {
                 let d = controller.decide(o, &mut rng);
                 assert!(gamenav::geom::finite(d.velocity), "non-finite velocity");
+                let g = d.diagnostics::<GameDiagnostics>().unwrap();
                 assert_eq!(
-                    d.diagnostics::<GameDiagnostics>().unwrap().estimates.len(),
-                    if keep { o.neighbours.len() } else { 0 }
+                    g.estimates.len(),
+                    if controller.keep_estimates {
+                        o.neighbours.len()
+                    } else {
+                        0
+                    }
                 );
+                assert_eq!(g.nash_gap.is_some(), controller.measure_gap);
                 std::hint::black_box(d);
             }
         }
         let decisions = (per_round * grab.observations.len()) as f64;
-        times[usize::from(!keep)].push(start.elapsed().as_secs_f64() / decisions * 1e9);
+        times[k].push(start.elapsed().as_secs_f64() / decisions * 1e9);
     }
     for t in &mut times {
         t.sort_by(f64::total_cmp);
@@ -89,13 +109,15 @@ fn main() {
         .sum::<usize>() as f64
         / grab.observations.len() as f64;
     println!(
-        "{} games, {neighbours:.1} neighbours each on average: median {:.0} ns per decision \
-         (fastest round {:.0}); without the estimates kept, as in headless runs, {:.0} \
-         (fastest {:.0})",
-        grab.observations.len(),
-        times[0][times[0].len() / 2],
-        times[0][0],
-        times[1][times[1].len() / 2],
-        times[1][0]
+        "{} games, {neighbours:.1} neighbours each on average; ns per decision, median (fastest round):",
+        grab.observations.len()
     );
+    for ((name, _), t) in settings.iter().zip(&times) {
+        println!(
+            "  {name:<34} {:>6.0} ({:.0}), {:.3} of as shipped",
+            t[t.len() / 2],
+            t[0],
+            t[t.len() / 2] / times[0][times[0].len() / 2]
+        );
+    }
 }

@@ -504,12 +504,6 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
             options.internals = (options.internals || internals) && !no_internals;
             options.live = live;
-            let recorded = recording.is_some() || options.live.is_some();
-            let detail = if recorded && options.internals {
-                gamenav::controller::Detail::Internals
-            } else {
-                gamenav::controller::Detail::Summary
-            };
             options.spec = Some(spec);
             let mut recorder = match &recording {
                 Some(path) => Some(gamenav::record::Recorder::create(path, &w, &options)?),
@@ -526,7 +520,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             // The runs.csv row is built only when asked for.
             let mut row = csv.is_some().then(eval::RowObserver::new);
             let mut strict_check = StrictContacts;
-            let controller = method.controller(&w, detail);
+            let controller = method.controller(&w);
             let mut run = Simulation::builder(w)
                 .controller(controller)
                 .noise(noise)

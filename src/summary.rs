@@ -5,6 +5,7 @@ use std::fmt;
 
 use crate::controller::game::{Fallback, GameDiagnostics};
 use crate::metrics::Metrics;
+use crate::metrics::estimation::{self, EstimateError};
 use crate::sim::{Flow, Frame, Observer, RunEnd, RunInfo};
 
 /// FNV-1a, 64 bits, fed in pieces: the one hash of world texts and trajectories.
@@ -69,7 +70,26 @@ pub struct GameTotals {
     pub iterations_max: u32,
     pub converged: u64,
     pub stability_failures: u64,
-    pub max_nash_residual: f64,
+    /// Games with two players or more whose Nash gap was measured (a one-player game is at
+    /// its equilibrium by construction): the games the Nash gap figures are over.
+    pub multiplayer: u64,
+    /// Sum of those games' Nash gaps.
+    pub nash_gap_sum: f64,
+    /// Of those, the games that converged, and the sum of their gaps.
+    pub multiplayer_converged: u64,
+    pub nash_gap_sum_converged: f64,
+    /// Largest Nash gap.
+    pub nash_gap_max: f64,
+    /// Of those games, the ones whose gap is below
+    /// [`crate::controller::game::EQUILIBRIUM_GAP`].
+    pub zero_gap: u64,
+    /// Of those, the ones at an equilibrium: also every final strategy within
+    /// [`crate::controller::game::EQUILIBRIUM_SLACK`] of its strategy set.
+    pub at_equilibrium: u64,
+    /// Games with a player whose final strategy was further outside its strategy set.
+    pub infeasible: u64,
+    /// The furthest a final strategy lay outside its strategy set, m.
+    pub infeasibility_max: f64,
     /// Games whose gradient step was infeasible (ring fallback or escape).
     pub constrained: u64,
     /// Games in which no candidate was feasible.
@@ -86,13 +106,53 @@ impl GameTotals {
         }
     }
 
+    /// Mean Nash gap over the games with two players or more.
+    pub fn nash_gap_mean(&self) -> Option<f64> {
+        (self.multiplayer > 0).then(|| self.nash_gap_sum / self.multiplayer as f64)
+    }
+
+    /// Mean Nash gap over the games with two players or more that converged, and over
+    /// those that did not.
+    pub fn nash_gap_mean_by_convergence(&self) -> (Option<f64>, Option<f64>) {
+        let others = self.multiplayer - self.multiplayer_converged;
+        (
+            (self.multiplayer_converged > 0)
+                .then(|| self.nash_gap_sum_converged / self.multiplayer_converged as f64),
+            (others > 0).then(|| (self.nash_gap_sum - self.nash_gap_sum_converged) / others as f64),
+        )
+    }
+
+    /// The share of the games with two players or more that ended at an equilibrium.
+    pub fn equilibrium_share(&self) -> Option<f64> {
+        (self.multiplayer > 0).then(|| self.at_equilibrium as f64 / self.multiplayer as f64)
+    }
+
+    /// The share of the games with two players or more whose gap was below
+    /// [`crate::controller::game::EQUILIBRIUM_GAP`].
+    pub fn zero_gap_share(&self) -> Option<f64> {
+        (self.multiplayer > 0).then(|| self.zero_gap as f64 / self.multiplayer as f64)
+    }
+
     fn add(&mut self, g: &GameDiagnostics) {
         self.games += 1;
         self.iterations_total += g.iterations as u64;
         self.iterations_max = self.iterations_max.max(g.iterations);
         self.converged += g.converged as u64;
         self.stability_failures += (!g.stable) as u64;
-        self.max_nash_residual = self.max_nash_residual.max(g.nash_residual);
+        if let (true, Some(gap)) = (g.players > 1, g.nash_gap) {
+            self.multiplayer += 1;
+            self.nash_gap_sum += gap;
+            if g.converged {
+                self.multiplayer_converged += 1;
+                self.nash_gap_sum_converged += gap;
+            }
+            self.nash_gap_max = self.nash_gap_max.max(gap);
+            let zero = gap < crate::controller::game::EQUILIBRIUM_GAP;
+            self.zero_gap += zero as u64;
+            self.at_equilibrium += (zero && g.infeasible_players == 0) as u64;
+            self.infeasible += (g.infeasible_players > 0) as u64;
+            self.infeasibility_max = self.infeasibility_max.max(g.infeasibility);
+        }
         self.constrained += (g.fallback != Fallback::None) as u64;
         self.escapes += (g.fallback == Fallback::Escape) as u64;
     }
@@ -115,6 +175,95 @@ pub struct ContactTotals {
     pub first: Option<(u64, crate::physics::ContactPairId, f64, f64)>,
 }
 
+/// Totals of the estimation errors of a run ([`crate::metrics::estimation`]).
+#[derive(Clone, Debug, Default)]
+pub struct EstimationTotals {
+    /// (robot, sensed neighbour) pairs with an estimate, summed over the steps.
+    pub pairs: u64,
+    /// Sum of their strategy errors, m.
+    pub strategy_sum: f64,
+    /// Largest strategy error, m.
+    pub strategy_max: f64,
+    /// Sum of their position errors, m.
+    pub position_sum: f64,
+    /// Largest position error, m.
+    pub position_max: f64,
+    /// Robot-robot contacts that began with an estimate of one robot by the other in the
+    /// [`BEFORE_CONTACT_STEPS`] steps up to the contact's.
+    pub contacts: u64,
+    /// Sum of those estimates' strategy errors, and their count.
+    pub before_contacts_sum: f64,
+    pub before_contacts_pairs: u64,
+    /// The last [`BEFORE_CONTACT_STEPS`] frames' errors.
+    history: std::collections::VecDeque<Vec<EstimateError>>,
+}
+
+/// Steps before a contact (the contact's own step included: its decisions led into it)
+/// whose estimates of the pair [`EstimationTotals`] averages.
+pub const BEFORE_CONTACT_STEPS: usize = 5;
+
+impl EstimationTotals {
+    /// Mean strategy error over every pair and step, m.
+    pub fn strategy_mean(&self) -> Option<f64> {
+        (self.pairs > 0).then(|| self.strategy_sum / self.pairs as f64)
+    }
+
+    /// Mean position error over every pair and step, m.
+    pub fn position_mean(&self) -> Option<f64> {
+        (self.pairs > 0).then(|| self.position_sum / self.pairs as f64)
+    }
+
+    /// Mean strategy error of the two robots' estimates of each other in the steps before
+    /// each robot-robot contact that began, m.
+    pub fn before_contacts_mean(&self) -> Option<f64> {
+        (self.before_contacts_pairs > 0)
+            .then(|| self.before_contacts_sum / self.before_contacts_pairs as f64)
+    }
+
+    fn restart(&mut self) {
+        *self = Self::default();
+    }
+
+    fn add(&mut self, f: &Frame) {
+        for e in f.estimates {
+            self.pairs += 1;
+            self.strategy_sum += e.strategy;
+            self.strategy_max = self.strategy_max.max(e.strategy);
+            self.position_sum += e.position;
+            self.position_max = self.position_max.max(e.position);
+        }
+        let mut frame = if self.history.len() == BEFORE_CONTACT_STEPS {
+            self.history.pop_front().unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        frame.clear();
+        frame.extend_from_slice(f.estimates);
+        self.history.push_back(frame);
+        for c in &f.contacts.events {
+            let crate::physics::ContactPairId::Robots(i, j) = c.pair else {
+                continue;
+            };
+            let (mut sum, mut count) = (0.0, 0);
+            for errors in &self.history {
+                for (a, b) in [(i, j), (j, i)] {
+                    for e in estimation::of_robot(errors, a) {
+                        if e.neighbour == b {
+                            sum += e.strategy;
+                            count += 1;
+                        }
+                    }
+                }
+            }
+            if count > 0 {
+                self.contacts += 1;
+                self.before_contacts_sum += sum;
+                self.before_contacts_pairs += count;
+            }
+        }
+    }
+}
+
 /// Everything a run's outputs are computed from, folded in frame by frame.
 #[derive(Clone, Debug, Default)]
 pub struct RunStats {
@@ -134,6 +283,8 @@ pub struct RunStats {
     pub contacts: ContactTotals,
     /// Totals of the games, when the method reports them.
     pub games: Option<GameTotals>,
+    /// Totals of the estimation errors (no pairs when the method estimates nothing).
+    pub estimation: EstimationTotals,
     /// Largest robot speed seen, m/s.
     pub max_speed_seen: f64,
     /// The standard navigation metrics.
@@ -152,6 +303,7 @@ impl RunStats {
         if f.step == 0 {
             self.hash = Fnv1a::default();
             self.min_nearest_obstacle = f64::INFINITY;
+            self.estimation.restart();
         }
         self.hash.write_frame(f.positions, f.velocities);
         self.trajectory_hash = self.hash.0;
@@ -193,6 +345,7 @@ impl RunStats {
         {
             t.first = Some((f.step, e.pair, e.penetration, e.normal_speed));
         }
+        self.estimation.add(f);
         for d in f.decisions {
             if let Some(g) = d.diagnostics::<GameDiagnostics>() {
                 self.games.get_or_insert_with(Default::default).add(g);
@@ -385,7 +538,7 @@ impl fmt::Display for Summary {
         if let Some(g) = &st.games {
             writeln!(
                 f,
-                "games            {} played, iterations mean {:.2} max {}, converged {:.1}%, max Nash residual {:.3}",
+                "games            {} played, iterations mean {:.2} max {}, converged {:.1}%",
                 g.games,
                 g.iterations_mean(),
                 g.iterations_max,
@@ -394,13 +547,57 @@ impl fmt::Display for Summary {
                 } else {
                     0.0
                 },
-                g.max_nash_residual
             )?;
+            match (g.nash_gap_mean(), g.zero_gap_share(), g.equilibrium_share()) {
+                (Some(mean), Some(zero), Some(share)) => writeln!(
+                    f,
+                    "Nash gap         mean {mean:.3e} (converged games {}, the others {}), max {:.3e} over {} games with neighbours, {:.1}% below {:e}; {:.1}% at an equilibrium (also every strategy within {:e} m of its set; furthest outside {:.2e} m)",
+                    {
+                        let (c, _) = g.nash_gap_mean_by_convergence();
+                        c.map_or("-".into(), |x| format!("{x:.3e}"))
+                    },
+                    {
+                        let (_, o) = g.nash_gap_mean_by_convergence();
+                        o.map_or("-".into(), |x| format!("{x:.3e}"))
+                    },
+                    g.nash_gap_max,
+                    g.multiplayer,
+                    100.0 * zero,
+                    crate::controller::game::EQUILIBRIUM_GAP,
+                    100.0 * share,
+                    crate::controller::game::EQUILIBRIUM_SLACK,
+                    g.infeasibility_max
+                )?,
+                _ => writeln!(
+                    f,
+                    "Nash gap         - (every game had one player: at its equilibrium by construction)"
+                )?,
+            }
             writeln!(
                 f,
                 "                 stability condition failed in {} games; gradient step infeasible in {} ({} without any feasible strategy)",
                 g.stability_failures, g.constrained, g.escapes
             )?;
+        }
+        let e = &st.estimation;
+        if let (Some(strategy), Some(position)) = (e.strategy_mean(), e.position_mean()) {
+            writeln!(
+                f,
+                "estimates        strategy error mean {strategy:.4} m, max {:.4} m; predicted position error mean {position:.4} m, max {:.4} m ({} pair-steps)",
+                e.strategy_max, e.position_max, e.pairs
+            )?;
+            match e.before_contacts_mean() {
+                Some(before) => writeln!(
+                    f,
+                    "                 before the {} robot-robot contacts that began: strategy error mean {before:.4} m over the pair's last {BEFORE_CONTACT_STEPS} steps ({:.2}x the run's mean)",
+                    e.contacts,
+                    before / strategy
+                )?,
+                None => writeln!(
+                    f,
+                    "                 no robot-robot contact began after an estimate of the pair"
+                )?,
+            }
         }
         write!(f, "trajectory hash  {:016x}", st.trajectory_hash)
     }

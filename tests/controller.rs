@@ -129,9 +129,8 @@ fn two_robots_settle_at_the_ideal_distance() {
 }
 
 #[test]
-fn nash_residual_falls_over_the_inner_iterations() {
-    // A game near its equilibrium (no step saturates), so the residual measures only how
-    // far the players' strategies are from mutual best responses.
+fn nash_gap_falls_over_the_inner_iterations() {
+    // A game near its equilibrium (no step saturates), solved to a tight tolerance.
     let params = GameParams {
         alpha: 2.0,
         beta3: 0.0,
@@ -146,23 +145,115 @@ fn nash_residual_falls_over_the_inner_iterations() {
         goal: v2(0.5, 0.6),
         ..Default::default()
     };
-    let (_, d) = game::solve(&params, &obs, true);
-    let t = &d.residual_trace;
-    assert!(t.len() >= 3, "trace {t:?}");
+    let (own, d) = game::solve(&params, &obs, true);
+    let t = &d.gap_trace;
+    assert!(d.converged && t.len() >= 3, "trace {t:?}");
     assert!(
-        t.last().unwrap() < &(0.01 * t[0]),
-        "residual did not fall: {t:?}"
+        t[0] > 1e-3,
+        "the first iterate is far from the equilibrium: {t:?}"
     );
-    for w in t.windows(2) {
-        assert!(w[1] <= w[0] * 1.0001 + 1e-12, "residual rose: {t:?}");
+    assert!(
+        *t.last().unwrap() < 1e-9 * t[0],
+        "the gap did not fall: {t:?}"
+    );
+    // The reported gap, at the final strategies (robot i's best response to the
+    // converged estimates), is the one `nash_gap` computes there, and at solver precision.
+    let mut x = vec![own];
+    x.extend_from_slice(&d.estimates);
+    let gaps = game::nash_gap(&params, &obs, &x);
+    assert_eq!(gaps[0].gap, 0.0, "robot i plays its best response");
+    let max = gaps.iter().map(|g| g.gap).fold(0.0, f64::max);
+    assert_eq!(d.nash_gap, Some(max));
+    assert!(max < 1e-12, "{max}");
+    assert!(gaps.iter().all(|g| g.outside == 0.0) && d.infeasible_players == 0);
+}
+
+/// Two robots 1.3 m apart on the x axis, the team goal midway: J_a(y) = b1 |y|^2 +
+/// b2 |y - z_a|^2 with z_a = x_b + R (p_a - x_b) / |p_a - x_b|. By symmetry x_b = -x_a,
+/// and the mutual best responses solve x = b2 (-x - R) / (b1 + b2) for robot 0 (on the
+/// left): x = -b2 R / (b1 + 2 b2) = -0.6 m, within a step of p_0 = -0.65 m and clear of
+/// every constraint. There the gap is 0; moving robot 1's strategy 5 cm off lets robot 1
+/// gain h |5 cm|^2 (h = b1 + b2) and robot 0 gain what its moved best response saves.
+#[test]
+fn nash_gap_is_zero_at_an_equilibrium_and_what_a_player_can_gain_elsewhere() {
+    let params = GameParams::default();
+    let (b1, b2, r) = (params.beta1, params.beta2, params.ideal_distance);
+    let obs = Observation {
+        position: v2(-0.65, 0.0),
+        neighbours: vec![v2(0.65, 0.0)],
+        goal: v2(0.0, 0.0),
+        ..Default::default()
+    };
+    let e = -b2 * r / (b1 + 2.0 * b2);
+    assert!((e + 0.6).abs() < 1e-12);
+    let at = game::nash_gap(&params, &obs, &[v2(e, 0.0), v2(-e, 0.0)]);
+    for g in &at {
+        assert!(g.gap < 1e-12 && g.outside == 0.0, "{at:?}");
     }
-    // The reported residual is taken after robot i adopts its best response to the
-    // converged estimates.
+    // Robot 1's strategy at 0.55 m instead of 0.6 m.
+    let off = game::nash_gap(&params, &obs, &[v2(e, 0.0), v2(0.55, 0.0)]);
+    let h = b1 + b2;
+    assert!((off[1].gap - h * 0.05 * 0.05).abs() < 1e-12, "{off:?}");
+    // Robot 0's best response to 0.55 m: z = 0.55 - R, y* = b2 z / (b1 + b2).
+    let y = b2 * (0.55 - r) / (b1 + b2);
     assert!(
-        d.nash_residual < 0.01 * t[0],
-        "{} vs {t:?}",
-        d.nash_residual
+        (off[0].gap - h * (y - e) * (y - e)).abs() < 1e-12,
+        "{off:?}"
     );
+    assert!(off.iter().all(|g| g.outside == 0.0));
+    // A strategy beyond a step of its robot is no strategy of the game.
+    let far = game::nash_gap(&params, &obs, &[v2(e, 0.0), v2(0.3, 0.0)]);
+    assert!(
+        (far[1].outside - (0.35 - params.alpha)).abs() < 1e-12,
+        "{far:?}"
+    );
+    // The solver finds the same equilibrium: robot 0 plays it and estimates it for
+    // robot 1, at a gap within its tolerance.
+    let (own, d) = game::solve(&params, &obs, false);
+    assert!((own - v2(e, 0.0)).norm() < 1e-3, "{own:?}");
+    assert!(
+        (d.estimates[0] - v2(-e, 0.0)).norm() < 1e-2,
+        "{:?}",
+        d.estimates
+    );
+    assert!(d.nash_gap.is_some_and(|g| g < 1e-4), "{d:?}");
+}
+
+/// On crowded random games the reported gap is `nash_gap` at the final strategies, never
+/// negative, and small where the game converged.
+#[test]
+fn reported_nash_gap_is_the_gap_at_the_final_strategies() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let params = GameParams::default();
+    let (mut converged, mut small) = (0, 0);
+    for _ in 0..500 {
+        let (n, m) = (rng.random_range(1..8), rng.random_range(0..4));
+        let obs = random_observation(&mut rng, n, m);
+        let (own, d) = game::solve(&params, &obs, false);
+        let mut x = vec![own];
+        x.extend_from_slice(&d.estimates);
+        let gaps = game::nash_gap(&params, &obs, &x);
+        assert_eq!(gaps[0].gap, 0.0);
+        assert!(gaps.iter().all(|g| g.gap >= 0.0 && g.gap.is_finite()));
+        let gap = gaps.iter().map(|g| g.gap).fold(0.0, f64::max);
+        assert_eq!(d.nash_gap, Some(gap), "{obs:?}");
+        assert_eq!(
+            d.infeasible_players as usize,
+            gaps.iter()
+                .filter(|g| g.outside > game::EQUILIBRIUM_SLACK)
+                .count()
+        );
+        assert_eq!(
+            d.infeasibility,
+            gaps.iter().map(|g| g.outside).fold(0.0, f64::max)
+        );
+        if d.converged {
+            converged += 1;
+            small += (gap < 0.05) as u32;
+        }
+    }
+    assert!(converged > 100, "{converged}");
+    assert!(small * 10 > converged * 9, "{small} of {converged}");
 }
 
 #[test]
@@ -267,7 +358,7 @@ fn degenerate_games_stay_finite() {
         let g = d
             .diagnostics::<GameDiagnostics>()
             .expect("the game's diagnostics");
-        assert!(g.nash_residual.is_finite());
+        assert!(g.nash_gap.is_some_and(|x| x.is_finite() && x >= 0.0));
         assert!(d.velocity.norm() <= 1.0 + 1e-12);
     }
 }

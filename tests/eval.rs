@@ -438,7 +438,7 @@ fn summary_agrees_with_a_recomputation_from_runs_csv() {
 #[test]
 fn greedy_first_move_points_at_the_goal() {
     let params = GameParams::default();
-    let c = Method::Greedy.controller_for(&params, 0.1, 1.0, gamenav::controller::Detail::Summary);
+    let c = Method::Greedy.controller_for(&params, 0.1, 1.0);
     let obs = Observation {
         position: v2(1.0, 2.0),
         neighbours: vec![v2(-1.0, 2.0), v2(1.0, 0.0)],
@@ -460,7 +460,7 @@ fn greedy_first_move_points_at_the_goal() {
 #[test]
 fn random_moves_are_not_all_alike() {
     let params = GameParams::default();
-    let c = Method::Random.controller_for(&params, 0.1, 1.0, gamenav::controller::Detail::Summary);
+    let c = Method::Random.controller_for(&params, 0.1, 1.0);
     let obs = Observation {
         position: v2(0.0, 0.0),
         goal: v2(10.0, 0.0),
@@ -491,13 +491,8 @@ fn no_cohesion_ignores_the_neighbours_spacing() {
         ..Default::default()
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let no = Method::GameNoCohesion.controller_for(
-        &params,
-        0.1,
-        1.0,
-        gamenav::controller::Detail::Summary,
-    );
-    let full = Method::Game.controller_for(&params, 0.1, 1.0, gamenav::controller::Detail::Summary);
+    let no = Method::GameNoCohesion.controller_for(&params, 0.1, 1.0);
+    let full = Method::Game.controller_for(&params, 0.1, 1.0);
     // Neighbours at 1 m or 3 m, clear of the constraints either way.
     let (a, b) = (
         no.decide(&obs(1.0), &mut rng),

@@ -7,7 +7,7 @@ use std::hash::Hasher;
 use std::path::Path;
 
 use common::{run_method, run_world};
-use gamenav::controller::{Detail, Method};
+use gamenav::controller::Method;
 use gamenav::sim::{Flow, Frame, Observer, RunEnd, RunInfo, Schedule, Simulation, Stop, StopToken};
 use gamenav::world::World;
 
@@ -400,10 +400,13 @@ fn a_stop_token_ends_only_its_own_runs() {
 struct Estimates {
     kept: usize,
     decisions: usize,
+    /// Estimation errors the frames carried.
+    errors: usize,
 }
 
 impl Observer for Estimates {
     fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+        self.errors += f.estimates.len();
         for d in f.decisions {
             let g = d
                 .diagnostics::<gamenav::controller::game::GameDiagnostics>()
@@ -422,17 +425,26 @@ impl Observer for Estimates {
     }
 }
 
-/// The game keeps its estimates at [`Detail::Internals`] and only then; the trajectory is
-/// the same either way.
+/// The game keeps its estimates by default (the run's estimation error is made from them),
+/// and without them (`GameController::keep_estimates` off) the trajectory is the same and
+/// the frames carry no estimation errors.
 #[test]
-fn estimates_are_kept_only_at_the_internals_detail() {
+fn estimates_are_kept_by_default_and_change_no_trajectory() {
     let world = common::load_to_limit(&common::root().join("worlds/obstacle_field.ron"));
     let mut hashes = Vec::new();
-    for detail in [Detail::Internals, Detail::Summary] {
+    for keep in [true, false] {
         let mut e = Estimates::default();
         let mut hash = FrameHash::default();
+        let controller = gamenav::controller::game::GameController {
+            keep_estimates: keep,
+            ..gamenav::controller::game::GameController::new(
+                world.game.clone(),
+                world.control_period,
+                world.team.max_speed,
+            )
+        };
         Simulation::builder(world.clone())
-            .controller(Method::Game.controller(&world, detail))
+            .controller(Box::new(controller))
             .steps(30)
             .observer(&mut e)
             .observer(&mut hash)
@@ -441,10 +453,11 @@ fn estimates_are_kept_only_at_the_internals_detail() {
             .ok()
             .unwrap();
         assert!(e.decisions > 0);
-        if detail == Detail::Internals {
+        if keep {
             assert_eq!(e.kept, e.decisions);
+            assert!(e.errors > 0);
         } else {
-            assert_eq!(e.kept, 0);
+            assert_eq!((e.kept, e.errors), (0, 0));
         }
         hashes.push((hash.frames, hash.h.finish()));
     }

@@ -81,6 +81,13 @@ pub enum NeighbourGoals {
     Own,
 }
 
+/// The Nash gap below which a game counts as at an equilibrium (in cost units, m^2; the
+/// solver's rounding is far below it).
+pub const EQUILIBRIUM_GAP: f64 = 1e-6;
+
+/// How far outside its strategy set a strategy may lie and still count as in it, m.
+pub const EQUILIBRIUM_SLACK: f64 = 1e-6;
+
 /// Horizon of the velocity model of a neighbour's goal, s.
 pub const VELOCITY_GOAL_HORIZON: f64 = 10.0;
 
@@ -130,9 +137,20 @@ pub struct GameDiagnostics {
     pub iterations: u32,
     /// Whether the strategies stopped changing by less than the tolerance within the bound.
     pub converged: bool,
-    /// max over the game's players of |grad_i J_i| at the final strategies (before
-    /// normalisation).
-    pub nash_residual: f64,
+    /// The game's Nash gap (exploitability) at its final strategies: max over its players
+    /// a of J_a(x_a, x_-a) - J_a(BR_a(x_-a), x_-a), what a could gain by switching to its
+    /// exact best response ([`Game::gap`]); 0 at an exact (generalised) Nash equilibrium.
+    /// Robot i's own term is 0 by construction (it adopts its best response), so this is
+    /// the largest gain left to one of its modelled neighbours. `None` when the controller
+    /// does not measure it ([`GameController::measure_gap`]).
+    pub nash_gap: Option<f64>,
+    /// How far the final strategy furthest outside its player's strategy set lies outside
+    /// it, m ([`Game::gap`]): a relaxed iterate can lie inside a tau-disk its player's best
+    /// response keeps out of.
+    pub infeasibility: f64,
+    /// Players whose final strategy lies more than [`EQUILIBRIUM_SLACK`] outside their
+    /// strategy set: not an equilibrium, whatever the gap.
+    pub infeasible_players: u32,
     /// Constraints the main player's gradient step broke at the final iteration.
     pub active_constraints: u32,
     /// How the main player's strategy was chosen.
@@ -140,8 +158,9 @@ pub struct GameDiagnostics {
     /// Whether the paper's stability condition (second derivative of every player's cost
     /// non-negative: beta1 + n beta2 - o beta3 >= 0) held for every player of the game.
     pub stable: bool,
-    /// Nash residual after each iteration (only when tracing was asked for).
-    pub residual_trace: Vec<f64>,
+    /// The Nash gap of Algorithm 1's iterate after each iteration, over every player robot
+    /// i's own too (only when tracing was asked for).
+    pub gap_trace: Vec<f64>,
     /// The neighbours' estimated strategies at the end of the game, in the order of the
     /// observation's neighbours (only when the controller keeps them:
     /// [`GameController::keep_estimates`]).
@@ -153,7 +172,15 @@ pub struct GameDiagnostics {
 impl Diagnostics for GameDiagnostics {
     fn values(&self, visit: &mut dyn FnMut(&'static str, f64)) {
         visit("iterations", self.iterations as f64);
-        visit("nash_residual", self.nash_residual);
+        if let Some(gap) = self.nash_gap {
+            visit("nash_gap", gap);
+        }
+    }
+
+    fn estimates(&self) -> Option<&[Vec2]> {
+        // Kept (one per neighbour), or not kept; a one-player game estimates nobody.
+        (self.players > 1 && self.estimates.len() + 1 == self.players as usize)
+            .then_some(&self.estimates[..])
     }
 }
 
@@ -169,20 +196,25 @@ pub struct GameController {
     /// Speed limit of the velocity target, m/s.
     pub max_speed: f64,
     /// Whether the decisions carry the estimated neighbour strategies
-    /// ([`GameDiagnostics::estimates`]: one allocation per robot and step, for the
-    /// recorder's internals layer).
+    /// ([`GameDiagnostics::estimates`], one allocation per robot and step): the run's
+    /// estimation error ([`crate::metrics::estimation`]) and the recorder's internals layer
+    /// are made from them. On by default.
     pub keep_estimates: bool,
+    /// Whether each game measures its Nash gap at its final strategies
+    /// ([`GameDiagnostics::nash_gap`]: one more best response per neighbour). On by default.
+    pub measure_gap: bool,
 }
 
 impl GameController {
-    /// The paper's game with `params`, without estimates kept.
+    /// The paper's game with `params`, its estimates kept.
     pub fn new(params: GameParams, control_period: f64, max_speed: f64) -> Self {
         Self {
             name: "game",
             params,
             control_period,
             max_speed,
-            keep_estimates: false,
+            keep_estimates: true,
+            measure_gap: true,
         }
     }
 }
@@ -193,7 +225,13 @@ impl Controller for GameController {
     }
 
     fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
-        let (strategy, diagnostics) = solve_keeping(&self.params, obs, false, self.keep_estimates);
+        let (strategy, diagnostics) = solve_keeping(
+            &self.params,
+            obs,
+            false,
+            self.keep_estimates,
+            self.measure_gap,
+        );
         Decision {
             velocity: super::velocity_towards(
                 obs.position,
@@ -372,6 +410,8 @@ struct Scratch {
     constraints: Vec<Vec2>,
     /// Candidate strategies within the step disk and their costs.
     candidates: Vec<(Vec2, f64)>,
+    /// The candidates' indices in order of cost.
+    order: Vec<u32>,
     /// Every player's gradient and preferred strategy in a round of Algorithm 1.
     preferred: Vec<(Vec2, Vec2)>,
     /// Every player's gradient at the first round.
@@ -386,6 +426,9 @@ struct Response {
     fallback: Fallback,
     /// Constraints the gradient step broke.
     broken: u32,
+    /// How many of the constraints left in [`Scratch::constraints`] are hard (see
+    /// [`Game::constraints`]).
+    hard: usize,
 }
 
 impl<'a> Game<'a> {
@@ -746,6 +789,7 @@ impl<'a> Game<'a> {
                 strategy: preferred,
                 fallback: Fallback::None,
                 broken: 0,
+                hard,
             };
         }
         let cost = |y: Vec2| {
@@ -830,8 +874,34 @@ impl<'a> Game<'a> {
                 }
             }
         };
-        for &(y, c) in &candidates {
-            consider(&mut pick, y, c);
+        // The lexicographic choice puts the cheapest candidate that meets every constraint
+        // (the earliest of equal cost) first, whenever there is one: look for it in order of
+        // cost, checking the constraints of the cheap ones only. Only without one (or with a
+        // cost that does not compare) does every candidate go through the full comparison.
+        let order = &mut scratch.order;
+        order.clear();
+        order.extend(0..candidates.len() as u32);
+        let comparable = candidates.iter().all(|(_, c)| !c.is_nan());
+        let cheapest_feasible = if comparable {
+            // Stable, and -0 equal to 0 as `<` has it: equal costs keep the list's order.
+            order.sort_by(|&i, &j| {
+                let (a, b) = (candidates[i as usize].1, candidates[j as usize].1);
+                a.partial_cmp(&b).unwrap_or(std::cmp::Ordering::Equal)
+            });
+            order
+                .iter()
+                .map(|&k| candidates[k as usize])
+                .find(|(y, _)| qs.iter().all(|q| meets(*y, q)))
+        } else {
+            None
+        };
+        match cheapest_feasible {
+            Some((y, c)) => pick.best = Some((y, 0.0, c)),
+            None => {
+                for &(y, c) in &candidates {
+                    consider(&mut pick, y, c);
+                }
+            }
         }
         scratch.candidates = candidates;
         let exact = h > 0.0 && !on_circle && pick.best.is_some_and(|(_, bv, _)| bv == 0.0);
@@ -855,11 +925,13 @@ impl<'a> Game<'a> {
                 strategy: y,
                 fallback: Fallback::Ring,
                 broken,
+                hard,
             },
             None => Response {
                 strategy: least_bad.0,
                 fallback: Fallback::Escape,
                 broken,
+                hard,
             },
         }
     }
@@ -895,11 +967,67 @@ impl<'a> Game<'a> {
         goal + cohesion + obstacle
     }
 
-    /// max_a |grad_a J_a| at the strategies x.
-    fn residual(&self, x: &[Vec2]) -> f64 {
-        (0..self.p.len())
-            .map(|a| self.gradient_at(a, x[a], x).norm())
-            .fold(0.0, f64::max)
+    /// Player a's Nash gap at the strategies x: J_a(x_a, x_-a) - J_a(BR_a(x_-a), x_-a), the
+    /// cost a would save by switching to its best response (computed exactly as a round of
+    /// Algorithm 1 computes it), at least 0; and how far x_a lies outside a's strategy set, m
+    /// (0 inside it).
+    ///
+    /// J_a is exactly the quadratic J_a(p_a) + grad . d + h_a |d|^2 in a's own strategy
+    /// p_a + d (the cohesion targets depend on the others' strategies and a's position
+    /// only), so the gap is the difference of two such values. With the clamped action rule
+    /// and h_a > 0 the best response is the exact minimiser over the strategy set and the gap
+    /// is exact; otherwise it is the best of the candidates and the gap a lower bound.
+    ///
+    /// x_a is in a's strategy set when it is a strategy of a's action rule (within the step
+    /// disk; on the step circle for the unit rule) and breaks the constraints no more than the
+    /// best response does, in the best response's own order (hard, then soft); the distance
+    /// outside is the larger of how far it lies beyond the rule's disk (or off its circle) and
+    /// how much deeper than the best response it lies inside a tau-disk. A relaxed iterate can
+    /// lie inside a tau-disk, or inside the unit rule's circle: then it is not an equilibrium
+    /// strategy, and its cost may even lie below the best response's.
+    fn gap(&self, a: usize, x: &[Vec2], scratch: &mut Scratch) -> (f64, f64) {
+        let (grad, preferred) = self.preferred(a, x);
+        let response = self.respond(a, x, grad, preferred, scratch);
+        let br = response.strategy;
+        let pa = self.p[a];
+        let h = self.curvature(a);
+        let rise = |y: Vec2| {
+            let d = y - pa;
+            grad.dot(&d) + h * d.norm_squared()
+        };
+        let gap = (rise(x[a]) - rise(br)).max(0.0);
+        let pr = self.params;
+        // The best response left a's constraints in the scratch.
+        let hard = response.hard;
+        let qs: &[Vec2] = &scratch.constraints;
+        let inside = |y: Vec2, qs: &[Vec2]| {
+            let nearest = qs
+                .iter()
+                .map(|q| (y - q).norm_squared())
+                .fold(f64::INFINITY, f64::min)
+                .sqrt();
+            (pr.tau - nearest).max(0.0)
+        };
+        let violation = |y: Vec2| (inside(y, &qs[..hard]), inside(y, &qs[hard..]));
+        // A feasible gradient step keeps tau - SLACK from every constraint: as good as none
+        // broken in the comparisons below.
+        let (hb, sb) = if response.fallback == Fallback::None {
+            (0.0, 0.0)
+        } else {
+            violation(br)
+        };
+        let (hx, sx) = violation(x[a]);
+        let step = (x[a] - pa).norm();
+        let outside_rule = match pr.action {
+            ActionRule::Clamped => step - pr.alpha,
+            ActionRule::Unit => (step - pr.alpha).abs(),
+        };
+        let beyond_constraints = if hb <= SLACK {
+            hx.max(sx - sb.max(SLACK))
+        } else {
+            hx - hb
+        };
+        (gap, outside_rule.max(beyond_constraints).max(0.0))
     }
 }
 
@@ -922,18 +1050,19 @@ fn circle_intersections(c1: Vec2, r1: f64, c2: Vec2, r2: f64) -> impl Iterator<I
 }
 
 /// Runs Algorithm 1 for the robot whose observation is `obs`: returns its strategy x_i and
-/// the game's diagnostics. With `trace`, the Nash residual after every iteration is kept.
+/// the game's diagnostics. With `trace`, the Nash gap after every iteration is kept.
 pub fn solve(params: &GameParams, obs: &Observation, trace: bool) -> (Vec2, GameDiagnostics) {
-    solve_keeping(params, obs, trace, true)
+    solve_keeping(params, obs, trace, true, true)
 }
 
 /// [`solve`], the estimated neighbour strategies kept in the diagnostics only with
-/// `estimates`.
+/// `estimates`, the Nash gap measured only with `measure_gap`.
 fn solve_keeping(
     params: &GameParams,
     obs: &Observation,
     trace: bool,
     estimates: bool,
+    measure_gap: bool,
 ) -> (Vec2, GameDiagnostics) {
     let game = Game::new(params, obs);
     let n = game.p.len();
@@ -981,7 +1110,10 @@ fn solve_keeping(
         std::mem::swap(&mut x, &mut next);
         diag.iterations = it;
         if trace {
-            diag.residual_trace.push(game.residual(&x));
+            let gap = (0..n)
+                .map(|a| game.gap(a, &x, &mut scratch).0)
+                .fold(0.0, f64::max);
+            diag.gap_trace.push(gap);
         }
         if change < params.tolerance {
             diag.converged = true;
@@ -991,7 +1123,7 @@ fn solve_keeping(
     // Robot i adopts its best response to the estimated strategies: feasible by
     // construction (a relaxed iterate need not be).
     // Its cohesion targets depend on the others' strategies only, which its choice leaves
-    // as they are: computed once for its gradient, the residual and its cost terms.
+    // as they are: computed once for its gradient and its cost terms.
     let mut targets = std::mem::take(&mut scratch.targets);
     game.cohesion_targets(0, &x, &mut targets);
     let (grad, preferred) = game.step_from(0, game.gradient_with(0, game.p[0], &targets));
@@ -999,10 +1131,17 @@ fn solve_keeping(
     x[0] = own.strategy;
     diag.active_constraints = own.broken;
     diag.fallback = own.fallback;
-    diag.nash_residual = (1..n).map(|a| game.gradient_at(a, x[a], &x).norm()).fold(
-        0.0f64.max(game.gradient_with(0, x[0], &targets).norm()),
-        f64::max,
-    );
+    // The Nash gap at the final strategies. Robot i's own term is 0: x_0 is its best
+    // response to x_-0, and a player's best response does not depend on its own strategy.
+    if measure_gap {
+        diag.nash_gap = Some(0.0);
+    }
+    for a in (if measure_gap { 1 } else { n })..n {
+        let (gap, outside) = game.gap(a, &x, &mut scratch);
+        diag.nash_gap = diag.nash_gap.map(|g| g.max(gap));
+        diag.infeasibility = diag.infeasibility.max(outside);
+        diag.infeasible_players += (outside > EQUILIBRIUM_SLACK) as u32;
+    }
     diag.cost_terms = game.cost_terms_with(0, x[0], &targets);
     scratch.targets = targets;
     if estimates {
@@ -1045,7 +1184,8 @@ pub fn constrained_step(
         obstacles: obs.obstacles.len() as u32,
         iterations: 1,
         converged: true,
-        nash_residual: game.gradient_at(0, own.strategy, &game.p).norm(),
+        // One player at its best response: at an equilibrium by construction.
+        nash_gap: Some(0.0),
         active_constraints: own.broken,
         fallback: own.fallback,
         stable: true,
@@ -1077,6 +1217,31 @@ pub fn own_gradient(
     let game = Game::new(params, obs);
     let x = strategies(obs, neighbour_strategies);
     game.gradient_at(0, y, &x)
+}
+
+/// One player's term of [`nash_gap`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlayerGap {
+    /// J_a(x_a, x_-a) - J_a(BR_a(x_-a), x_-a), at least 0.
+    pub gap: f64,
+    /// How far x_a lies outside a's strategy set, m (see
+    /// [`GameDiagnostics::infeasibility`]).
+    pub outside: f64,
+}
+
+/// Every player's Nash gap in the game robot i builds from `obs`, at the strategies
+/// `strategies` (robot i's first, then one per sensed neighbour, in order): the measure
+/// [`GameDiagnostics::nash_gap`] takes at the game's final strategies.
+pub fn nash_gap(params: &GameParams, obs: &Observation, strategies: &[Vec2]) -> Vec<PlayerGap> {
+    assert_eq!(strategies.len(), obs.neighbours.len() + 1);
+    let game = Game::new(params, obs);
+    let mut scratch = Scratch::default();
+    (0..strategies.len())
+        .map(|a| {
+            let (gap, outside) = game.gap(a, strategies, &mut scratch);
+            PlayerGap { gap, outside }
+        })
+        .collect()
 }
 
 fn strategies(obs: &Observation, neighbour_strategies: &[Vec2]) -> Vec<Vec2> {

@@ -63,6 +63,14 @@ impl Default for Observation {
 pub trait Diagnostics: std::any::Any + Send + Sync + std::fmt::Debug {
     /// Visits this decision's named scalar values (e.g. `("iterations", 3.0)`).
     fn values(&self, _visit: &mut dyn FnMut(&'static str, f64)) {}
+
+    /// The strategies (points) the controller estimated its sensed neighbours would choose
+    /// at this step, one per neighbour in the order of the observation's `neighbours`, if it
+    /// estimates them (the game does). The simulator compares them with what the neighbours
+    /// chose and where they went ([`crate::metrics::estimation`]).
+    fn estimates(&self) -> Option<&[Vec2]> {
+        None
+    }
 }
 
 /// A controller's answer for one robot.
@@ -91,17 +99,6 @@ impl Decision {
         let d: &dyn std::any::Any = self.report.as_deref()?;
         d.downcast_ref::<T>()
     }
-}
-
-/// How much a controller reports: what the run's observers will read.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Detail {
-    /// What summaries and `runs.csv` need.
-    #[default]
-    Summary,
-    /// Everything the recorder's internals layer draws (the game: its estimates of the
-    /// neighbours' strategies, one allocation per robot and step more).
-    Internals,
 }
 
 /// The one interface every method implements: one robot's observation in, its decision
@@ -163,33 +160,24 @@ impl Method {
     }
 
     /// The controller this method runs in `world` (with the world's game parameters,
-    /// control period and speed limit), reporting at `detail`.
-    pub fn controller(self, world: &crate::world::World, detail: Detail) -> Box<dyn Controller> {
-        self.controller_for(
-            &world.game,
-            world.control_period,
-            world.team.max_speed,
-            detail,
-        )
+    /// control period and speed limit).
+    pub fn controller(self, world: &crate::world::World) -> Box<dyn Controller> {
+        self.controller_for(&world.game, world.control_period, world.team.max_speed)
     }
 
     /// The controller this method runs with the game parameters `params` (the baselines
     /// use alpha and tau; ORCA its defaults with radius tau / 2), heading for its target within
-    /// `control_period` s at up to `max_speed` m/s, reporting at `detail`.
+    /// `control_period` s at up to `max_speed` m/s.
     pub fn controller_for(
         self,
         params: &game::GameParams,
         control_period: f64,
         max_speed: f64,
-        detail: Detail,
     ) -> Box<dyn Controller> {
         let game = |params: game::GameParams| -> Box<dyn Controller> {
             Box::new(game::GameController {
                 name: self.name(),
-                params,
-                control_period,
-                max_speed,
-                keep_estimates: detail == Detail::Internals,
+                ..game::GameController::new(params, control_period, max_speed)
             })
         };
         match self {

@@ -46,9 +46,7 @@ impl Config {
         Self {
             method: method.name().to_owned(),
             noise,
-            factory: Some(std::sync::Arc::new(move |w: &World| {
-                method.controller(w, crate::controller::Detail::Summary)
-            })),
+            factory: Some(std::sync::Arc::new(move |w: &World| method.controller(w))),
         }
     }
 

@@ -347,11 +347,7 @@ fn record_failures(
                 ));
                 let path = dir.join(&name);
                 let mut recorder = crate::record::Recorder::create(&path, &w, &options)?;
-                // The game's internals: a built-in method at full detail.
-                let controller = match config.builtin() {
-                    Some(m) => m.controller(&w, crate::controller::Detail::Internals),
-                    None => config.controller(&w)?,
-                };
+                let controller = config.controller(&w)?;
                 let mut stats = RowObserver::new();
                 Simulation::builder(w)
                     .controller(controller)

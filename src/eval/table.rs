@@ -12,7 +12,10 @@ final_connectivity,mean_connectivity,\
 final_nearest_obstacle,mean_nearest_obstacle,min_nearest_obstacle,\
 final_distance_to_goal,mean_distance_to_goal,\
 contacts_robot_robot,contacts_robot_obstacle,robot_robot_pair_steps,robot_obstacle_pair_steps,\
-deepest_penetration,iterations_mean,iterations_max,max_nash_residual,stability_failures,\
+deepest_penetration,iterations_mean,iterations_max,stability_failures,\
+nash_gap_mean,nash_gap_max,zero_gap_share,equilibrium_share,max_infeasibility,\
+estimation_error_mean,estimation_error_max,prediction_error_mean,prediction_error_max,\
+estimation_error_before_contacts,\
 robots_arrived,makespan,mean_time_to_goal,path_length_ratio,min_separation,\
 deadlock_step,deadlocked_robots,timeout";
 
@@ -46,8 +49,27 @@ pub struct RunRecord {
     pub deepest_penetration: f64,
     pub iterations_mean: f64,
     pub iterations_max: u64,
-    pub max_nash_residual: f64,
     pub stability_failures: u64,
+    /// Mean and largest Nash gap over the games with two players or more (none: no such
+    /// game).
+    pub nash_gap_mean: Option<f64>,
+    pub nash_gap_max: Option<f64>,
+    /// Share of those games with a gap below 1e-6, and at an equilibrium (also every
+    /// strategy in its set; see [`crate::summary::GameTotals`]).
+    pub zero_gap_share: Option<f64>,
+    pub equilibrium_share: Option<f64>,
+    /// The furthest a game's final strategy lay outside its strategy set, m.
+    pub max_infeasibility: Option<f64>,
+    /// Mean and largest strategy error of the estimates over pairs and steps, m (none: the
+    /// method estimates nothing).
+    pub estimation_error_mean: Option<f64>,
+    pub estimation_error_max: Option<f64>,
+    /// Mean and largest error of the estimates as predicted positions, m.
+    pub prediction_error_mean: Option<f64>,
+    pub prediction_error_max: Option<f64>,
+    /// Mean strategy error of a pair's estimates of each other in the steps before each
+    /// robot-robot contact that began, m (none: no such contact).
+    pub estimation_error_before_contacts: Option<f64>,
     /// Standard navigation metrics (see [`crate::navigation`]).
     pub robots_arrived: u64,
     /// The step the last robot arrived, if all did.
@@ -91,8 +113,17 @@ impl RunRecord {
             deepest_penetration: 0.0,
             iterations_mean: 0.0,
             iterations_max: 0,
-            max_nash_residual: 0.0,
             stability_failures: 0,
+            nash_gap_mean: None,
+            nash_gap_max: None,
+            zero_gap_share: None,
+            equilibrium_share: None,
+            max_infeasibility: None,
+            estimation_error_mean: None,
+            estimation_error_max: None,
+            prediction_error_mean: None,
+            prediction_error_max: None,
+            estimation_error_before_contacts: None,
             robots_arrived: 0,
             makespan: None,
             mean_time_to_goal: None,
@@ -116,6 +147,7 @@ impl RunRecord {
         let nav = &s.nav;
         let m = &s.last;
         let games = s.games.clone().unwrap_or_default();
+        let e = &s.estimation;
         let reached = s.reached_step.is_some();
         Self {
             reached,
@@ -138,8 +170,17 @@ impl RunRecord {
             deepest_penetration: s.contacts.deepest_penetration,
             iterations_mean: games.iterations_mean(),
             iterations_max: games.iterations_max as u64,
-            max_nash_residual: games.max_nash_residual,
             stability_failures: games.stability_failures,
+            nash_gap_mean: games.nash_gap_mean(),
+            nash_gap_max: (games.multiplayer > 0).then_some(games.nash_gap_max),
+            zero_gap_share: games.zero_gap_share(),
+            equilibrium_share: games.equilibrium_share(),
+            max_infeasibility: (games.multiplayer > 0).then_some(games.infeasibility_max),
+            estimation_error_mean: e.strategy_mean(),
+            estimation_error_max: (e.pairs > 0).then_some(e.strategy_max),
+            prediction_error_mean: e.position_mean(),
+            prediction_error_max: (e.pairs > 0).then_some(e.position_max),
+            estimation_error_before_contacts: e.before_contacts_mean(),
             robots_arrived: nav.arrived() as u64,
             makespan: nav.makespan(),
             mean_time_to_goal: nav.mean_time_to_goal(),
@@ -180,8 +221,18 @@ impl RunRecord {
             f(self.deepest_penetration),
             f(self.iterations_mean),
             self.iterations_max.to_string(),
-            f(self.max_nash_residual),
             self.stability_failures.to_string(),
+            self.nash_gap_mean.map_or(String::new(), f),
+            self.nash_gap_max.map_or(String::new(), f),
+            self.zero_gap_share.map_or(String::new(), f),
+            self.equilibrium_share.map_or(String::new(), f),
+            self.max_infeasibility.map_or(String::new(), f),
+            self.estimation_error_mean.map_or(String::new(), f),
+            self.estimation_error_max.map_or(String::new(), f),
+            self.prediction_error_mean.map_or(String::new(), f),
+            self.prediction_error_max.map_or(String::new(), f),
+            self.estimation_error_before_contacts
+                .map_or(String::new(), f),
             self.robots_arrived.to_string(),
             self.makespan.map_or(String::new(), |s| s.to_string()),
             self.mean_time_to_goal.map_or(String::new(), f),
@@ -211,49 +262,67 @@ impl RunRecord {
             v[i].parse::<u64>()
                 .with_context(|| format!("column {i}: {:?} is not a count", v[i]))
         };
+        let opt_num = |i: usize| -> anyhow::Result<Option<f64>> {
+            if v[i].is_empty() {
+                Ok(None)
+            } else {
+                num(i).map(Some)
+            }
+        };
+        let opt_int = |i: usize| -> anyhow::Result<Option<u64>> {
+            if v[i].is_empty() {
+                Ok(None)
+            } else {
+                int(i).map(Some)
+            }
+        };
         let mut r = RunRecord::new(v[0], int(1)?, v[2], num(3)?);
-        r.reached = v[4] == "true";
-        r.step_reached = if v[5].is_empty() { None } else { Some(int(5)?) };
-        r.steps = int(6)?;
-        r.final_cohesion = num(7)?;
-        r.mean_cohesion = num(8)?;
-        r.mean_abs_cohesion_error = num(9)?;
-        r.final_connectivity = num(10)?;
-        r.mean_connectivity = num(11)?;
-        r.final_nearest_obstacle = num(12)?;
-        r.mean_nearest_obstacle = num(13)?;
-        r.min_nearest_obstacle = num(14)?;
-        r.final_distance_to_goal = num(15)?;
-        r.mean_distance_to_goal = num(16)?;
-        r.contacts_robot_robot = int(17)?;
-        r.contacts_robot_obstacle = int(18)?;
-        r.robot_robot_pair_steps = int(19)?;
-        r.robot_obstacle_pair_steps = int(20)?;
-        r.deepest_penetration = num(21)?;
-        r.iterations_mean = num(22)?;
-        r.iterations_max = int(23)?;
-        r.max_nash_residual = num(24)?;
-        r.stability_failures = int(25)?;
-        r.robots_arrived = int(26)?;
-        r.makespan = if v[27].is_empty() {
-            None
-        } else {
-            Some(int(27)?)
+        // The columns after the identity, in order.
+        let mut c = 3;
+        let mut next = || {
+            c += 1;
+            c
         };
-        r.mean_time_to_goal = if v[28].is_empty() {
-            None
-        } else {
-            Some(num(28)?)
-        };
-        r.path_length_ratio = num(29)?;
-        r.min_separation = num(30)?;
-        r.deadlock_step = if v[31].is_empty() {
-            None
-        } else {
-            Some(int(31)?)
-        };
-        r.deadlocked_robots = int(32)?;
-        r.timeout = v[33] == "true";
+        r.reached = v[next()] == "true";
+        r.step_reached = opt_int(next())?;
+        r.steps = int(next())?;
+        r.final_cohesion = num(next())?;
+        r.mean_cohesion = num(next())?;
+        r.mean_abs_cohesion_error = num(next())?;
+        r.final_connectivity = num(next())?;
+        r.mean_connectivity = num(next())?;
+        r.final_nearest_obstacle = num(next())?;
+        r.mean_nearest_obstacle = num(next())?;
+        r.min_nearest_obstacle = num(next())?;
+        r.final_distance_to_goal = num(next())?;
+        r.mean_distance_to_goal = num(next())?;
+        r.contacts_robot_robot = int(next())?;
+        r.contacts_robot_obstacle = int(next())?;
+        r.robot_robot_pair_steps = int(next())?;
+        r.robot_obstacle_pair_steps = int(next())?;
+        r.deepest_penetration = num(next())?;
+        r.iterations_mean = num(next())?;
+        r.iterations_max = int(next())?;
+        r.stability_failures = int(next())?;
+        r.nash_gap_mean = opt_num(next())?;
+        r.nash_gap_max = opt_num(next())?;
+        r.zero_gap_share = opt_num(next())?;
+        r.equilibrium_share = opt_num(next())?;
+        r.max_infeasibility = opt_num(next())?;
+        r.estimation_error_mean = opt_num(next())?;
+        r.estimation_error_max = opt_num(next())?;
+        r.prediction_error_mean = opt_num(next())?;
+        r.prediction_error_max = opt_num(next())?;
+        r.estimation_error_before_contacts = opt_num(next())?;
+        r.robots_arrived = int(next())?;
+        r.makespan = opt_int(next())?;
+        r.mean_time_to_goal = opt_num(next())?;
+        r.path_length_ratio = num(next())?;
+        r.min_separation = num(next())?;
+        r.deadlock_step = opt_int(next())?;
+        r.deadlocked_robots = int(next())?;
+        r.timeout = v[next()] == "true";
+        debug_assert_eq!(c + 1, columns);
         Ok(r)
     }
 }
@@ -399,7 +468,88 @@ pub fn summary_markdown(
                 rs.iter().filter(|r| r.timeout).count(),
             );
         }
+        s += &games_table(plan, name, records);
         s += &format!("\n![{name}](figures/{name}.png)\n\n");
+    }
+    s
+}
+
+/// A world's table of the games and the estimates: how near each method's games ended to
+/// an equilibrium and how wrong its robots' estimates of their neighbours were (methods
+/// that play no game with neighbours and estimate nothing show dashes).
+fn games_table(plan: &Plan, world: &str, records: &[RunRecord]) -> String {
+    let mut s = String::from(
+        "\nThe games and the estimates: games at an equilibrium, the share of the games with \
+         neighbours whose Nash gap (what the player best placed to gain could save by switching \
+         to its best response) is below 1e-6 with every estimated strategy within 1e-6 m of \
+         its strategy set (mean over runs), and the share below 1e-6 whatever the feasibility; Nash gap, mean over runs of the run's mean, and the largest in any run; \
+         estimation error, the distance from a robot's estimate of a neighbour's strategy to \
+         the strategy the neighbour chose, and to where it was after the step (mean over runs \
+         of the run's mean over pairs and steps); before contacts, the same strategy error \
+         over the pair's last 5 steps before each robot-robot contact that began (mean over \
+         the runs with such a contact), beside the run mean of those same runs.\n\n",
+    );
+    s += "| method | games with gap < 1e-6 | games at an equilibrium | mean Nash gap | max Nash gap | strategy error (m) | position error (m) | strategy error before contacts (m) | same runs' mean (m) |\n";
+    s += "|---|---|---|---|---|---|---|---|---|\n";
+    for c in &plan.configs {
+        let rs: Vec<&RunRecord> = records
+            .iter()
+            .filter(|r| r.world == world && r.method == c.method && r.noise == c.noise)
+            .collect();
+        let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let show = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map_or("-".into(), f);
+        let fixed = |d: usize| move |x: f64| format!("{x:.d$}");
+        let sci = |x: f64| format!("{x:.2e}");
+        let with_contacts: Vec<&&RunRecord> = rs
+            .iter()
+            .filter(|r| r.estimation_error_before_contacts.is_some())
+            .collect();
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            c.label(),
+            show(
+                mean(rs.iter().filter_map(|r| r.zero_gap_share).collect()),
+                &|x| format!("{:.1}%", 100.0 * x)
+            ),
+            show(
+                mean(rs.iter().filter_map(|r| r.equilibrium_share).collect()),
+                &|x| format!("{:.1}%", 100.0 * x)
+            ),
+            show(
+                mean(rs.iter().filter_map(|r| r.nash_gap_mean).collect()),
+                &sci
+            ),
+            show(
+                rs.iter().filter_map(|r| r.nash_gap_max).reduce(f64::max),
+                &sci
+            ),
+            show(
+                mean(rs.iter().filter_map(|r| r.estimation_error_mean).collect()),
+                &fixed(4)
+            ),
+            show(
+                mean(rs.iter().filter_map(|r| r.prediction_error_mean).collect()),
+                &fixed(4)
+            ),
+            show(
+                mean(
+                    with_contacts
+                        .iter()
+                        .filter_map(|r| r.estimation_error_before_contacts)
+                        .collect()
+                ),
+                &fixed(4)
+            ),
+            show(
+                mean(
+                    with_contacts
+                        .iter()
+                        .filter_map(|r| r.estimation_error_mean)
+                        .collect()
+                ),
+                &fixed(4)
+            ),
+        );
     }
     s
 }

@@ -1,6 +1,7 @@
 //! The paper's metrics (Section IV), as pure functions of a frame's state.
 
 mod amg;
+pub mod estimation;
 
 use crate::geom::{Shape, Vec2};
 use crate::sensing::Neighbours;

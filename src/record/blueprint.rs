@@ -71,12 +71,14 @@ pub fn blueprint() -> Blueprint {
                     plot("Distance to goal (m)", "/metrics/distance_to_goal"),
                     plot("Contacts (pairs)", "/metrics/contacts"),
                     plot("Method's reported values", "/metrics/method"),
+                    plot("Nash gap of the games", "/metrics/method/nash_gap"),
+                    plot("Estimation error (m)", "/metrics/estimation"),
                 ])
                 .with_grid_columns(2)
                 .with_name("Team metrics")
                 .into(),
                 TimeSeriesView::new(
-                    "Robots: the method's values (game: cost terms, Nash residual, iterations)",
+                    "Robots: the method's values (game: cost terms, Nash gap, iterations, estimation error)",
                 )
                 .with_origin("/robots")
                 .into(),

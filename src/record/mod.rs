@@ -464,6 +464,10 @@ impl Recorder {
             ("metrics/contacts/robot_robot", "robot-robot"),
             ("metrics/contacts/robot_obstacle", "robot-obstacle"),
             ("metrics/contacts/started", "started"),
+            ("metrics/estimation/strategy/mean", "strategy, mean"),
+            ("metrics/estimation/strategy/max", "strategy, max"),
+            ("metrics/estimation/position/mean", "position, mean"),
+            ("metrics/estimation/position/max", "position, max"),
         ] {
             let mut style = rerun::SeriesLines::new().with_names([name]);
             if name == "R" || name == "T" {
@@ -613,6 +617,22 @@ impl Recorder {
                         if x.is_finite() {
                             rec.log(format!("{series}/{name}"), &rerun::Scalars::single(x))?;
                         }
+                    }
+                }
+                let errors = crate::metrics::estimation::of_robot(f.estimates, i as u32);
+                if !errors.is_empty() {
+                    let k = errors.len() as f64;
+                    for (name, x) in [
+                        (
+                            "estimation/strategy_error",
+                            errors.iter().map(|e| e.strategy).sum::<f64>() / k,
+                        ),
+                        (
+                            "estimation/position_error",
+                            errors.iter().map(|e| e.position).sum::<f64>() / k,
+                        ),
+                    ] {
+                        rec.log(format!("{series}/{name}"), &rerun::Scalars::single(x))?;
                     }
                 }
                 if let Some(r) = d.report.as_deref() {
@@ -831,6 +851,12 @@ impl Recorder {
         self.scalar("metrics/contacts/started", c.started as f64);
         self.scalar("metrics/penetration/deepest", c.deepest_penetration);
         self.log_reported(f);
+        if let Some(e) = f.estimation() {
+            self.scalar("metrics/estimation/strategy/mean", e.strategy_mean);
+            self.scalar("metrics/estimation/strategy/max", e.strategy_max);
+            self.scalar("metrics/estimation/position/mean", e.position_mean);
+            self.scalar("metrics/estimation/position/max", e.position_max);
+        }
         // The rows kept go out as columns; a write failure (a full disk) surfaces here,
         // within FLUSH_EVERY frames of it, and ends the run with an error; the partial file
         // is removed.

@@ -26,7 +26,7 @@ mod step;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::controller::{Controller, Decision, Detail, Method};
+use crate::controller::{Controller, Decision, Method};
 use crate::geom::Vec2;
 use crate::metrics::Metrics;
 use crate::physics::{ContactReport, Physics, QuarantineError};
@@ -60,6 +60,17 @@ pub struct Frame<'a> {
     pub eigensolver_iterations: u32,
     /// Every robot's neighbours within sensing distance at this frame's positions.
     pub neighbours: &'a sensing::Neighbours,
+    /// How wrong the decisions' estimates of the neighbours were, per (robot, sensed
+    /// neighbour) pair, grouped by robot (empty for frame 0 and for methods that estimate
+    /// nothing): see [`crate::metrics::estimation`].
+    pub estimates: &'a [crate::metrics::estimation::EstimateError],
+}
+
+impl Frame<'_> {
+    /// Mean and max over this frame's pairs of the estimation errors, if any pair had one.
+    pub fn estimation(&self) -> Option<crate::metrics::estimation::EstimationStats> {
+        crate::metrics::estimation::EstimationStats::of(self.estimates)
+    }
 }
 
 /// What every observer of a run is told about it.
@@ -252,7 +263,7 @@ impl<'o> Builder<'o> {
 
     /// Runs the robots with one of the built-in methods (its summary-level diagnostics).
     pub fn method(self, method: Method) -> Self {
-        let c = method.controller(&self.world, Detail::Summary);
+        let c = method.controller(&self.world);
         self.controller(c)
     }
 
@@ -302,7 +313,7 @@ impl<'o> Builder<'o> {
         } = self;
         let controller = match controller {
             Some(c) => c,
-            None => world.method.controller(&world, Detail::Summary),
+            None => world.method.controller(&world),
         };
         let max_steps = steps.unwrap_or(world.max_steps);
         let start = std::time::Instant::now();

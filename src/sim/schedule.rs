@@ -24,6 +24,7 @@ use super::{Flow, Frame, Observer, RunEnd, RunInfo};
 use crate::controller::Decision;
 use crate::geom::Vec2;
 use crate::metrics::Meter;
+use crate::metrics::estimation::{self, EstimateError};
 use crate::physics::{ContactReport, Physics, QuarantineError};
 use crate::sensing::{self, NeighbourRows, Split};
 
@@ -132,6 +133,8 @@ pub(super) struct Packet {
     pub positions: std::sync::Arc<Vec<Vec2>>,
     pub velocities: std::sync::Arc<Vec<Vec2>>,
     pub neighbours: std::sync::Arc<sensing::Neighbours>,
+    /// The sensing graph the decisions were made on (the previous frame's).
+    pub sensed: std::sync::Arc<sensing::Neighbours>,
     pub decisions: Vec<Decision>,
     pub contacts: ContactReport,
 }
@@ -147,6 +150,8 @@ pub(super) struct Shower<'a, 'o> {
     ended: bool,
     /// The step of the last frame shown.
     last_step: u64,
+    /// The frame's estimation errors (the buffer kept for the next frame).
+    estimates: Vec<EstimateError>,
 }
 
 impl<'a, 'o> Shower<'a, 'o> {
@@ -157,6 +162,7 @@ impl<'a, 'o> Shower<'a, 'o> {
             end: None,
             ended: false,
             last_step: 0,
+            estimates: Vec::new(),
         }
     }
 
@@ -177,6 +183,7 @@ impl<'a, 'o> Shower<'a, 'o> {
             p.goal_final,
             w.reach_threshold,
         );
+        estimation::estimate_errors(&p.decisions, &p.sensed, &p.positions, &mut self.estimates);
         let frame = Frame {
             step: p.step,
             time: p.time,
@@ -188,6 +195,7 @@ impl<'a, 'o> Shower<'a, 'o> {
             contacts: &p.contacts,
             eigensolver_iterations: self.meter.last_eigensolver_iterations(),
             neighbours: &p.neighbours,
+            estimates: &self.estimates,
         };
         self.last_step = p.step;
         for o in self.observers.iter_mut() {

@@ -76,7 +76,8 @@ impl Simulation {
 
     /// The run loop on `schedule`: show the initial frame, then step until the end.
     fn run_on(&mut self, schedule: &mut impl schedule::Run) -> (RunEnd, u64) {
-        let mut end = schedule.show(self.packet(Vec::new(), Default::default()));
+        let sensed = self.neighbours.clone();
+        let mut end = schedule.show(self.packet(Vec::new(), Default::default(), sensed));
         while end.is_none() {
             end = self.end_now().or_else(|| match self.step(schedule) {
                 Ok(frame) => schedule.show(frame),
@@ -121,13 +122,16 @@ impl Simulation {
         self.step += 1;
         self.positions = Arc::new(self.physics.positions());
         self.velocities = Arc::new(self.physics.velocities());
-        self.neighbours = Arc::new(sensing::Neighbours::build(
-            &self.positions,
-            self.world.sensor.range,
-            schedule,
-        ));
+        let sensed = std::mem::replace(
+            &mut self.neighbours,
+            Arc::new(sensing::Neighbours::build(
+                &self.positions,
+                self.world.sensor.range,
+                schedule,
+            )),
+        );
         // Measured and shown by the schedule.
-        Ok(self.packet(decisions, contacts))
+        Ok(self.packet(decisions, contacts, sensed))
     }
 
     /// Robot `i` senses the current snapshot (with noise) and its controller decides.
@@ -158,8 +162,14 @@ impl Simulation {
         })
     }
 
-    /// The current frame, with the decisions and contacts that led to it, to be shown.
-    fn packet(&self, decisions: Vec<Decision>, contacts: crate::physics::ContactReport) -> Packet {
+    /// The current frame, with the decisions and contacts that led to it and the sensing
+    /// graph the decisions were made on, to be shown.
+    fn packet(
+        &self,
+        decisions: Vec<Decision>,
+        contacts: crate::physics::ContactReport,
+        sensed: Arc<sensing::Neighbours>,
+    ) -> Packet {
         let (goal, goal_final) = self.goal_now();
         Packet {
             step: self.step,
@@ -169,6 +179,7 @@ impl Simulation {
             positions: self.positions.clone(),
             velocities: self.velocities.clone(),
             neighbours: self.neighbours.clone(),
+            sensed,
             decisions,
             contacts,
         }

@@ -249,14 +249,9 @@ pub fn record_world(
     observers: &mut [&mut dyn Observer],
 ) -> anyhow::Result<Summary> {
     let options = gamenav::record::RecordOptions::for_team(world.robot_count());
-    let detail = if options.internals {
-        gamenav::controller::Detail::Internals
-    } else {
-        gamenav::controller::Detail::Summary
-    };
     let mut recorder = gamenav::record::Recorder::create(rrd, &world, &options)?;
     let mut summary = Summary::default();
-    let controller = world.method.controller(&world, detail);
+    let controller = world.method.controller(&world);
     let b = Simulation::builder(world)
         .controller(controller)
         .observer(&mut summary)
