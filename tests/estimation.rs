@@ -26,7 +26,8 @@ fn one_game_world(range: f64, tolerance: f64) -> World {
             goal: Fixed((20.0, 4.0)),
             reach_threshold: 0.3,
             obstacles: [],
-            controller: (sensing_distance: {range:?}, tolerance: {tolerance:e},
+            controller: (alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5,
+                         tau: 0.6, sensing_distance: {range:?}, tolerance: {tolerance:e},
                          max_iterations: 1000),
         )"
     );
@@ -149,7 +150,10 @@ fn summary_and_record_carry_the_gap_and_the_errors() {
         gamenav::eval::RunRecord::from_stats("one_game", 0, "game", 0.05, &summary.stats, 120);
     let row = record.to_csv();
     let back = gamenav::eval::RunRecord::from_csv(&row).expect("the row reads back");
-    assert_eq!(back, record);
+    // (Compared as rows: a world without obstacles has a NaN mean nearest obstacle.)
+    assert_eq!(back.to_csv(), row);
+    assert_eq!(back.nash_gap_max, record.nash_gap_max);
+    assert_eq!(back.estimation_error_mean, record.estimation_error_mean);
     assert!(record.estimation_error_mean.is_some_and(|x| x > 0.0));
     assert_eq!(record.nash_gap_mean, games.nash_gap_mean());
 }

@@ -139,13 +139,13 @@ pub struct GameDiagnostics {
     pub converged: bool,
     /// The game's Nash gap (exploitability) at its final strategies: max over its players
     /// a of J_a(x_a, x_-a) - J_a(BR_a(x_-a), x_-a), what a could gain by switching to its
-    /// exact best response ([`Game::gap`]); 0 at an exact (generalised) Nash equilibrium.
+    /// exact best response ([`nash_gap`] computes it); 0 at an exact (generalised) Nash equilibrium.
     /// Robot i's own term is 0 by construction (it adopts its best response), so this is
     /// the largest gain left to one of its modelled neighbours. `None` when the controller
     /// does not measure it ([`GameController::measure_gap`]).
     pub nash_gap: Option<f64>,
     /// How far the final strategy furthest outside its player's strategy set lies outside
-    /// it, m ([`Game::gap`]): a relaxed iterate can lie inside a tau-disk its player's best
+    /// it, m ([`PlayerGap::outside`]): a relaxed iterate can lie inside a tau-disk its player's best
     /// response keeps out of.
     pub infeasibility: f64,
     /// Players whose final strategy lies more than [`EQUILIBRIUM_SLACK`] outside their
@@ -301,6 +301,10 @@ impl Pick {
     }
 }
 
+/// How many of a best response's cheapest candidates are checked for the cheapest that meets
+/// every constraint before all of them are compared in full.
+const CHEAPEST_TRIED: usize = 6;
+
 /// How far inside a tau-disk a strategy may lie and still count as feasible (rounding of
 /// the computed circle crossings), m.
 const SLACK: f64 = 1e-9;
@@ -410,8 +414,6 @@ struct Scratch {
     constraints: Vec<Vec2>,
     /// Candidate strategies within the step disk and their costs.
     candidates: Vec<(Vec2, f64)>,
-    /// The candidates' indices in order of cost.
-    order: Vec<u32>,
     /// Every player's gradient and preferred strategy in a round of Algorithm 1.
     preferred: Vec<(Vec2, Vec2)>,
     /// Every player's gradient at the first round.
@@ -875,26 +877,31 @@ impl<'a> Game<'a> {
             }
         };
         // The lexicographic choice puts the cheapest candidate that meets every constraint
-        // (the earliest of equal cost) first, whenever there is one: look for it in order of
-        // cost, checking the constraints of the cheap ones only. Only without one (or with a
-        // cost that does not compare) does every candidate go through the full comparison.
-        let order = &mut scratch.order;
-        order.clear();
-        order.extend(0..candidates.len() as u32);
-        let comparable = candidates.iter().all(|(_, c)| !c.is_nan());
-        let cheapest_feasible = if comparable {
-            // Stable, and -0 equal to 0 as `<` has it: equal costs keep the list's order.
-            order.sort_by(|&i, &j| {
-                let (a, b) = (candidates[i as usize].1, candidates[j as usize].1);
-                a.partial_cmp(&b).unwrap_or(std::cmp::Ordering::Equal)
-            });
-            order
-                .iter()
-                .map(|&k| candidates[k as usize])
-                .find(|(y, _)| qs.iter().all(|q| meets(*y, q)))
-        } else {
-            None
-        };
+        // (the earliest of equal cost) first, whenever there is one: look for it among the
+        // few cheapest candidates, in order of cost, checking only their constraints. Only
+        // without one there (or with a cost that does not compare) does every candidate go
+        // through the full comparison, which finds the same one if it exists.
+        let mut cheapest_feasible = None;
+        if candidates.len() <= 64 && candidates.iter().all(|(_, c)| !c.is_nan()) {
+            let mut tried = 0u64;
+            for _ in 0..CHEAPEST_TRIED {
+                // The cheapest candidate not tried yet, the earliest of equal cost (`<`, so
+                // -0 equals 0 as in the full comparison).
+                let mut next: Option<usize> = None;
+                for (k, &(_, c)) in candidates.iter().enumerate() {
+                    if tried & (1 << k) == 0 && next.is_none_or(|b| c < candidates[b].1) {
+                        next = Some(k);
+                    }
+                }
+                let Some(k) = next else { break };
+                tried |= 1 << k;
+                let (y, c) = candidates[k];
+                if qs.iter().all(|q| meets(y, q)) {
+                    cheapest_feasible = Some((y, c));
+                    break;
+                }
+            }
+        }
         match cheapest_feasible {
             Some((y, c)) => pick.best = Some((y, 0.0, c)),
             None => {
