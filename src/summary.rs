@@ -548,18 +548,14 @@ impl fmt::Display for Summary {
                     0.0
                 },
             )?;
+            let show = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.3e}"));
+            let (converged, others) = g.nash_gap_mean_by_convergence();
             match (g.nash_gap_mean(), g.zero_gap_share(), g.equilibrium_share()) {
                 (Some(mean), Some(zero), Some(share)) => writeln!(
                     f,
                     "Nash gap         mean {mean:.3e} (converged games {}, the others {}), max {:.3e} over {} games with neighbours, {:.1}% below {:e}; {:.1}% at an equilibrium (also every strategy within {:e} m of its set; furthest outside {:.2e} m)",
-                    {
-                        let (c, _) = g.nash_gap_mean_by_convergence();
-                        c.map_or("-".into(), |x| format!("{x:.3e}"))
-                    },
-                    {
-                        let (_, o) = g.nash_gap_mean_by_convergence();
-                        o.map_or("-".into(), |x| format!("{x:.3e}"))
-                    },
+                    show(converged),
+                    show(others),
                     g.nash_gap_max,
                     g.multiplayer,
                     100.0 * zero,

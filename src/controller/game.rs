@@ -771,15 +771,7 @@ impl<'a> Game<'a> {
         let qs: &[Vec2] = &scratch.constraints;
         let tau = pr.tau;
         // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
-        // tau minus the nearest distance among `qs` (one square root), at least 0.
-        let inside = |y: Vec2, qs: &[Vec2]| {
-            let nearest = qs
-                .iter()
-                .map(|q| (y - q).norm_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt();
-            (tau - nearest).max(0.0)
-        };
+        let inside = |y: Vec2, qs: &[Vec2]| depth_inside(tau, y, qs);
         let violation = |y: Vec2| (inside(y, &qs[..hard]), inside(y, &qs[hard..]));
         let soft_violation = |y: Vec2| inside(y, &qs[hard..]);
         let broken = qs
@@ -1007,15 +999,12 @@ impl<'a> Game<'a> {
         // The best response left a's constraints in the scratch.
         let hard = response.hard;
         let qs: &[Vec2] = &scratch.constraints;
-        let inside = |y: Vec2, qs: &[Vec2]| {
-            let nearest = qs
-                .iter()
-                .map(|q| (y - q).norm_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt();
-            (pr.tau - nearest).max(0.0)
+        let violation = |y: Vec2| {
+            (
+                depth_inside(pr.tau, y, &qs[..hard]),
+                depth_inside(pr.tau, y, &qs[hard..]),
+            )
         };
-        let violation = |y: Vec2| (inside(y, &qs[..hard]), inside(y, &qs[hard..]));
         // A feasible gradient step keeps tau - SLACK from every constraint: as good as none
         // broken in the comparisons below.
         let (hb, sb) = if response.fallback == Fallback::None {
@@ -1036,6 +1025,17 @@ impl<'a> Game<'a> {
         };
         (gap, outside_rule.max(beyond_constraints).max(0.0))
     }
+}
+
+/// How far y lies inside the nearest of the tau-disks centred at `qs`: tau minus the
+/// nearest distance (one square root), at least 0.
+fn depth_inside(tau: f64, y: Vec2, qs: &[Vec2]) -> f64 {
+    let nearest = qs
+        .iter()
+        .map(|q| (y - q).norm_squared())
+        .fold(f64::INFINITY, f64::min)
+        .sqrt();
+    (tau - nearest).max(0.0)
 }
 
 /// The points where the circles (c1, r1) and (c2, r2) cross (none, or two, possibly equal).

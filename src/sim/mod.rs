@@ -261,7 +261,7 @@ impl<'o> Builder<'o> {
         self
     }
 
-    /// Runs the robots with one of the built-in methods (its summary-level diagnostics).
+    /// Runs the robots with one of the built-in methods.
     pub fn method(self, method: Method) -> Self {
         let c = method.controller(&self.world);
         self.controller(c)
