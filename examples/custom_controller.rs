@@ -155,14 +155,8 @@ fn main() -> anyhow::Result<()> {
         ],
         runs,
     };
-    let opts = eval::Options {
-        plan,
-        out: out.join("eval"),
-        jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        shard: None,
-        progress_bar: false,
-        record_failures: false,
-    };
+    // As many jobs as cores, unsharded, no failure recordings.
+    let opts = eval::Options::new(plan, out.join("eval"));
     let s = eval::evaluate(&opts)?;
     println!(
         "evaluation: {} runs in {:.1} s; {}/summary.md:\n",

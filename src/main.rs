@@ -163,6 +163,11 @@ enum Command {
         /// with the command that replays each.
         #[arg(long)]
         record_failures: bool,
+        /// Continue the evaluation in DIR (interrupted, or stopped by a time limit): run
+        /// only the runs its journal lacks, with the same options (and --shard) as before;
+        /// refused when DIR holds another evaluation. In a fresh DIR it starts one.
+        #[arg(long)]
+        resume: bool,
     },
     /// Combine the output directories of `eval --shard` runs into the files an unsharded
     /// evaluation writes.
@@ -241,7 +246,9 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.downcast_ref::<WorldError>().is_some() || e.downcast_ref::<BadArgument>().is_some()
+            if e.downcast_ref::<WorldError>().is_some()
+                || e.downcast_ref::<BadArgument>().is_some()
+                || e.downcast_ref::<eval::BadInput>().is_some()
             {
                 ExitCode::from(2)
             } else {
@@ -288,6 +295,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             jobs,
             shard,
             record_failures,
+            resume,
         } => {
             let worlds = if worlds.is_empty() {
                 eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
@@ -320,6 +328,21 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let jobs = jobs
                 .map(|j| j as usize)
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            // SIGINT or SIGTERM (Slurm's, at a time limit) stops the evaluation: the runs in
+            // flight are abandoned and the files describe the finished ones. A second one
+            // ends the process at once (the journal keeps every finished run).
+            let stop = StopToken::new();
+            let on_signal = stop.clone();
+            let _ = ctrlc::set_handler(move || {
+                if on_signal.is_stopped() {
+                    eprintln!("eval: stopped at once; resume with --resume");
+                    std::process::exit(130);
+                }
+                on_signal.stop();
+                eprintln!(
+                    "eval: stopping: writing the finished runs (a second Ctrl-C quits at once)"
+                );
+            });
             let opts = eval::Options {
                 plan: Plan {
                     worlds,
@@ -331,18 +354,37 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 shard,
                 progress_bar: std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 record_failures,
+                resume,
+                stop: Some(stop),
             };
             let s = eval::evaluate(&opts)?;
-            println!(
-                "eval: {} runs, {} robot control steps in {:.1} s wall ({:.0} robot-steps/s, {:.1} runs/s, {} jobs)",
-                s.runs,
-                s.robot_steps,
-                s.wall,
-                s.robot_steps as f64 / s.wall.max(1e-9),
-                s.runs as f64 / s.wall.max(1e-9),
-                jobs
-            );
-            if shard.is_some() {
+            if s.runs > 0 || !s.interrupted {
+                println!(
+                    "eval: {} runs, {} robot control steps in {:.1} s wall ({:.0} robot-steps/s, {:.1} runs/s, {} jobs)",
+                    s.runs,
+                    s.robot_steps,
+                    s.wall,
+                    s.robot_steps as f64 / s.wall.max(1e-9),
+                    s.runs as f64 / s.wall.max(1e-9),
+                    jobs
+                );
+            }
+            if s.interrupted {
+                println!(
+                    "eval: interrupted: {} of {} runs finished, written to {} (marked partial); run the same command with --resume to complete it",
+                    s.finished,
+                    s.total,
+                    out.display()
+                );
+                return Err(Exit(130).into());
+            }
+            if s.resumed == s.total && s.runs == 0 && resume {
+                println!(
+                    "eval: {} already holds the complete evaluation ({} runs)",
+                    out.display(),
+                    s.total
+                );
+            } else if shard.is_some() {
                 println!(
                     "eval: shard written to {}; combine shards with `gamenav merge`",
                     out.display()

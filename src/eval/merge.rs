@@ -3,30 +3,53 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 
+use super::rows::{self, BadInput, CURVE_SUMS_HEADER, ContactRow, CurveSumRow};
 use super::*;
 
 /// `gamenav merge`: combines shard directories into `out`, writing exactly the files an
 /// unsharded evaluation of the same plan writes.
+///
+/// Every row of every shard is read as its typed record and checked: each field parses as
+/// its type, and its world, method, noise and instance are a run of the plan (a contact's
+/// and a curve sum's too). Bad input (a directory that is not a finished shard, an edited
+/// or truncated file, a run in two shards or in none) is a [`BadInput`] naming the file
+/// and line; nothing is written then.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
     if dirs.is_empty() {
-        bail!("merge needs at least one shard directory");
+        return Err(BadInput("merge needs at least one shard directory".into()).into());
     }
-    let plan_text = std::fs::read_to_string(dirs[0].join("plan.txt"))
-        .with_context(|| format!("{}: not an evaluation directory", dirs[0].display()))?;
+    let read_plan = |d: &Path| -> Result<String, BadInput> {
+        let path = d.join("plan.txt");
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            BadInput(format!(
+                "{}: not an evaluation directory (cannot read {}: {e})",
+                d.display(),
+                path.display()
+            ))
+        })?;
+        if let Some((k, n)) = Plan::partial(&text) {
+            return Err(BadInput(format!(
+                "{}: an interrupted shard ({k} of {n} runs finished): complete it first with its `gamenav eval ... --resume`",
+                d.display()
+            )));
+        }
+        Ok(text)
+    };
+    let plan_text = read_plan(&dirs[0])?;
     for d in &dirs[1..] {
-        let t = std::fs::read_to_string(d.join("plan.txt"))
-            .with_context(|| format!("{}: not an evaluation directory", d.display()))?;
-        if t != plan_text {
-            bail!(
+        if read_plan(d)? != plan_text {
+            return Err(BadInput(format!(
                 "{} holds a different evaluation plan than {}",
                 d.display(),
                 dirs[0].display()
-            );
+            ))
+            .into());
         }
     }
-    let plan = Plan::parse(&plan_text)?;
+    let plan = Plan::parse(&plan_text)
+        .map_err(|e| BadInput(format!("{}: {e:#}", dirs[0].join("plan.txt").display())))?;
     let names: Vec<String> = plan_text
         .lines()
         .filter_map(|l| {
@@ -36,85 +59,117 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         .map(str::to_owned)
         .collect();
     let keys = plan.keys();
+    let per_world = plan.configs.len() * plan.runs as usize;
+    // The index of a run in the plan's run list (world-major, then configuration, then
+    // instance).
     let index_of = |world: &str, method: &str, noise: f64, instance: u64| -> Option<usize> {
         let w = names.iter().position(|n| n == world)?;
         let c = plan.config_index(method, noise)?;
-        keys.iter()
-            .position(|k| k.world == w && k.config == c && k.instance == instance)
+        (instance < plan.runs).then(|| w * per_world + c * plan.runs as usize + instance as usize)
     };
     let mut records: Vec<Option<RunRecord>> = vec![None; keys.len()];
-    let mut contacts: Vec<Vec<String>> = vec![Vec::new(); keys.len()];
+    let mut contacts: Vec<Vec<ContactRow>> = vec![Vec::new(); keys.len()];
     let mut curves = Curves::new();
     // The world parameters the outputs need, from the world files (as an evaluation does).
     let worlds = load_worlds(&plan)?;
+    let outside = |path: &Path, line: u64, what: String| {
+        BadInput(format!(
+            "{}:{line}: {what} is not a run of the evaluation in plan.txt",
+            path.display()
+        ))
+    };
+    let mut from = vec![PathBuf::new(); keys.len()];
     for d in dirs {
-        let text = std::fs::read_to_string(d.join("runs.csv"))
-            .with_context(|| format!("cannot read {}", d.join("runs.csv").display()))?;
-        for line in text.lines().skip(1) {
-            let rec = RunRecord::from_csv(line)
-                .with_context(|| format!("{}: bad row {line:?}", d.display()))?;
-            let i = index_of(&rec.world, &rec.method, rec.noise, rec.instance)
-                .with_context(|| format!("{}: row outside the plan: {line:?}", d.display()))?;
+        let path = d.join("runs.csv");
+        for (line, rec) in rows::read::<RunRecord>(&path, table::HEADER)? {
+            let i =
+                index_of(&rec.world, &rec.method, rec.noise, rec.instance).ok_or_else(|| {
+                    outside(
+                        &path,
+                        line,
+                        format!(
+                            "world {:?}, method {:?}, noise {}, instance {}",
+                            rec.world,
+                            rec.method,
+                            fmt_num(rec.noise),
+                            rec.instance
+                        ),
+                    )
+                })?;
             if records[i].is_some() {
-                bail!("run {line:?} appears in more than one shard");
+                return Err(BadInput(format!(
+                    "{}:{line}: run {} {} instance {} is also in {}",
+                    path.display(),
+                    rec.world,
+                    plan.configs[keys[i].config].label(),
+                    rec.instance,
+                    from[i].display()
+                ))
+                .into());
             }
             records[i] = Some(rec);
+            from[i] = path.clone();
         }
-        let text = std::fs::read_to_string(d.join("contacts.csv"))
-            .with_context(|| format!("cannot read {}", d.join("contacts.csv").display()))?;
-        for line in text.lines().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            let run = |f: &[&str]| {
-                if f.len() != 10 {
-                    return None;
-                }
-                index_of(f[0], f[2], f[3].parse().ok()?, f[1].parse().ok()?)
-            };
-            let i = run(&f).with_context(|| {
-                format!(
-                    "{}: bad contacts row or one outside the plan: {line:?}",
-                    d.display()
-                )
-            })?;
-            contacts[i].push(line.to_owned());
+    }
+    for d in dirs {
+        let path = d.join("contacts.csv");
+        for (line, row) in rows::read::<ContactRow>(&path, CONTACTS_HEADER)? {
+            let i = index_of(&row.world, &row.method, row.noise, row.instance)
+                .filter(|&i| from[i].starts_with(d))
+                .ok_or_else(|| {
+                    outside(
+                        &path,
+                        line,
+                        format!(
+                            "the contact's run (world {:?}, method {:?}, noise {}, instance {}) of this shard",
+                            row.world,
+                            row.method,
+                            fmt_num(row.noise),
+                            row.instance
+                        ),
+                    )
+                })?;
+            contacts[i].push(row);
         }
-        let sums = std::fs::read_to_string(d.join("curve_sums.csv"))
-            .with_context(|| format!("cannot read {}", d.join("curve_sums.csv").display()))?;
-        for line in sums.lines().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            anyhow::ensure!(f.len() == 8, "bad curve_sums row {line:?}");
+        let path = d.join("curve_sums.csv");
+        for (line, row) in rows::read::<CurveSumRow>(&path, CURVE_SUMS_HEADER)? {
+            let at = |what: String| BadInput(format!("{}:{line}: {what}", path.display()));
             let w = names
                 .iter()
-                .position(|n| n == f[0])
-                .with_context(|| format!("unknown world in {line:?}"))?;
-            let noise: f64 = f[2].parse()?;
-            let c = plan
-                .config_index(f[1], noise)
-                .with_context(|| format!("config outside the plan in {line:?}"))?;
-            let step: usize = f[3].parse()?;
+                .position(|n| *n == row.world)
+                .ok_or_else(|| at(format!("world {:?} is not in plan.txt", row.world)))?;
+            let c = plan.config_index(&row.method, row.noise).ok_or_else(|| {
+                at(format!(
+                    "method {:?} at noise {} is not in plan.txt",
+                    row.method,
+                    fmt_num(row.noise)
+                ))
+            })?;
             let k = CURVE_METRICS
                 .iter()
-                .position(|m| *m == f[4])
-                .with_context(|| format!("unknown metric in {line:?}"))?;
-            let s = Sums {
-                n: f[5].parse()?,
-                sum: f[6].parse()?,
-                sumsq: f[7].parse()?,
-            };
+                .position(|m| *m == row.metric)
+                .ok_or_else(|| at(format!("unknown metric {:?}", row.metric)))?;
             let max = worlds[w].max_steps as usize;
+            if row.step as usize > max {
+                return Err(at(format!("step {} beyond the world's limit {max}", row.step)).into());
+            }
             let curve = curves
                 .entry((w, c))
                 .or_insert_with(|| vec![[Sums::default(); 4]; max + 1]);
-            anyhow::ensure!(
-                step <= max,
-                "step {step} beyond the world's limit in {line:?}"
-            );
-            curve[step][k].merge(&s);
+            curve[row.step as usize][k].merge(&Sums {
+                n: row.n,
+                sum: row.sum,
+                sumsq: row.sumsq,
+            });
         }
     }
     let missing = records.iter().filter(|r| r.is_none()).count();
     if missing > 0 {
-        bail!("{missing} of {} runs are in none of the shards", keys.len());
+        return Err(BadInput(format!(
+            "{missing} of {} runs are in none of the shards",
+            keys.len()
+        ))
+        .into());
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let results = Results {
@@ -126,5 +181,5 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         contacts,
         curves,
     };
-    write_outputs(out, &results, None, &[])
+    write_outputs(out, &results, None, &[], None)
 }

@@ -7,9 +7,11 @@
 
 mod curves;
 mod figures;
+mod journal;
 mod merge;
 mod outputs;
 mod plan;
+mod rows;
 mod run;
 pub mod table;
 
@@ -18,11 +20,12 @@ pub use merge::merge;
 pub use plan::{
     Config, ControllerFactory, PAPER_WORLDS, Plan, RunKey, Shard, fmt_num, paper_configs,
 };
+pub use rows::{BadInput, CURVE_SUMS_HEADER, ContactKind, ContactRow, CurveSumRow};
 pub use run::{
     CONTACTS_HEADER, Failure, Options, RowObserver, RunOutput, Summary, evaluate, failure_reasons,
     run_one,
 };
 
-use outputs::{Results, write_outputs};
+use outputs::{Partial, Results, write_outputs};
 use run::load_worlds;
 pub use table::RunRecord;

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use super::rows::{CURVE_SUMS_HEADER, ContactRow, CsvText, CurveSumRow};
 use super::*;
 
 /// What an evaluation (or a merge) holds before it is written.
@@ -14,8 +15,64 @@ pub(super) struct Results {
     pub ideal: Vec<f64>,
     pub records: Vec<Option<RunRecord>>,
     /// Each run's `contacts.csv` rows, in run-list order.
-    pub contacts: Vec<Vec<String>>,
+    pub contacts: Vec<Vec<ContactRow>>,
     pub curves: Curves,
+}
+
+impl Results {
+    /// Adds a finished run, `index` in the plan's run list.
+    pub fn add(&mut self, key: RunKey, index: usize, run: RunOutput) {
+        let max = self.max_steps[key.world] as usize;
+        let curve = self
+            .curves
+            .entry((key.world, key.config))
+            .or_insert_with(|| vec![[Sums::default(); 4]; max + 1]);
+        add_series(curve, &run.series);
+        self.records[index] = Some(run.record);
+        self.contacts[index] = run.contacts;
+    }
+}
+
+/// Adds one run's per-frame values to its curve; a run that stopped early (at its goal)
+/// holds its last values to the step limit.
+fn add_series(curve: &mut [[Sums; 4]], series: &[[f64; 4]]) {
+    let Some(last) = series.last() else { return };
+    for (step, sums) in curve.iter_mut().enumerate() {
+        let v = series.get(step).unwrap_or(last);
+        for k in 0..4 {
+            sums[k].add(v[k]);
+        }
+    }
+}
+
+/// How far an interrupted evaluation got (its files are marked partial).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Partial {
+    pub finished: u64,
+    pub total: u64,
+    /// Every run finished, but not every failure recording.
+    pub failures_missing: bool,
+}
+
+impl Partial {
+    /// The line `plan.txt` ends with.
+    fn plan_line(&self) -> String {
+        format!("partial {} of {} runs\n", self.finished, self.total)
+    }
+
+    /// The paragraph `summary.md` starts with.
+    fn summary_note(&self) -> String {
+        let what = if self.failures_missing {
+            "every run finished, but not every failed run's recording".to_owned()
+        } else {
+            format!("{} of {} runs finished", self.finished, self.total)
+        };
+        format!(
+            "**Partial evaluation: {what}.** It was interrupted; the tables, curves and figures \
+             cover the finished runs only. Run the same `gamenav eval` command with `--resume` \
+             to complete it.\n\n"
+        )
+    }
 }
 
 pub(super) fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
@@ -30,8 +87,8 @@ pub(super) fn write_outputs(
     r: &Results,
     shard: Option<Shard>,
     failures: &[Failure],
+    partial: Option<Partial>,
 ) -> anyhow::Result<()> {
-    write_atomically(&out.join("plan.txt"), r.plan.describe(&r.names).as_bytes())?;
     let shard_file = out.join("shard.txt");
     match shard {
         Some(s) => write_atomically(&shard_file, format!("{}/{}\n", s.index, s.count).as_bytes())?,
@@ -40,45 +97,46 @@ pub(super) fn write_outputs(
         }
     }
     // runs.csv, in run-list order.
-    let mut csv = String::from(table::HEADER);
-    csv.push('\n');
+    let mut runs = CsvText::new(table::HEADER);
     for rec in r.records.iter().flatten() {
-        csv += &rec.to_csv();
-        csv.push('\n');
+        runs.row(rec)?;
     }
-    write_atomically(&out.join("runs.csv"), csv.as_bytes())?;
+    write_atomically(&out.join("runs.csv"), &runs.finish()?)?;
     // contacts.csv, in run-list order.
-    let mut contacts = String::from(CONTACTS_HEADER);
-    contacts.push('\n');
-    for line in r.contacts.iter().flatten() {
-        contacts += line;
-        contacts.push('\n');
+    let mut contacts = CsvText::new(CONTACTS_HEADER);
+    for row in r.contacts.iter().flatten() {
+        contacts.row(row)?;
     }
-    write_atomically(&out.join("contacts.csv"), contacts.as_bytes())?;
+    write_atomically(&out.join("contacts.csv"), &contacts.finish()?)?;
     // Exact sums, for merging.
-    let mut sums = String::from("world,method,noise,step,metric,n,sum,sumsq\n");
+    let mut sums = CsvText::new(CURVE_SUMS_HEADER);
     for ((w, c), curve) in &r.curves {
         let cfg = &r.plan.configs[*c];
         for (step, row) in curve.iter().enumerate() {
             for (k, s) in row.iter().enumerate() {
-                sums += &format!(
-                    "{},{},{},{},{},{},{},{}\n",
-                    r.names[*w],
-                    cfg.method,
-                    fmt_num(cfg.noise),
-                    step,
-                    CURVE_METRICS[k],
-                    s.n,
-                    s.sum,
-                    s.sumsq
-                );
+                sums.row(&CurveSumRow {
+                    world: r.names[*w].clone(),
+                    method: cfg.method.clone(),
+                    noise: cfg.noise,
+                    step: step as u64,
+                    metric: CURVE_METRICS[k].to_owned(),
+                    n: s.n,
+                    sum: s.sum,
+                    sumsq: s.sumsq,
+                })?;
             }
         }
     }
-    write_atomically(&out.join("curve_sums.csv"), sums.as_bytes())?;
+    write_atomically(&out.join("curve_sums.csv"), &sums.finish()?)?;
+    // plan.txt last: once it is written without a partial line, every other file is whole.
+    let mut plan = r.plan.describe(&r.names);
+    if let Some(p) = &partial {
+        plan += &p.plan_line();
+    }
+    let write_plan = || write_atomically(&out.join("plan.txt"), plan.as_bytes());
     if shard.is_some() {
         // A shard's curves and tables would be partial: `gamenav merge` writes them.
-        return Ok(());
+        return write_plan();
     }
     // Mean and 95% CI per world, config and step.
     let mut curves = String::from("world,method,noise,step,n");
@@ -138,6 +196,11 @@ pub(super) fn write_outputs(
     crate::record::write_curves(&out.join("curves.rrd"), &r.names, &CURVE_METRICS, &series)?;
     let records: Vec<RunRecord> = r.records.iter().flatten().cloned().collect();
     let mut md = table::summary_markdown(&r.plan, &r.names, &r.ideal, &records);
+    if let Some(p) = &partial {
+        // After the title line.
+        let at = md.find("\n\n").map_or(0, |i| i + 2);
+        md.insert_str(at, &p.summary_note());
+    }
     if !failures.is_empty() {
         md += &format!(
             "## Failed runs ({})\n\nEach recorded with the game's internals; replay one exactly with the command beside it (from this directory).\n\n| world | method | instance | why | recording | replay |\n|---|---|---|---|---|---|\n",
@@ -162,5 +225,5 @@ pub(super) fn write_outputs(
     for (w, name) in r.names.iter().enumerate() {
         figures::draw_world(&fig_dir, name, &r.plan.configs, &r.curves, w, r.ideal[w])?;
     }
-    Ok(())
+    write_plan()
 }

@@ -181,6 +181,17 @@ impl Plan {
             .position(|c| c.method == method && c.noise == noise)
     }
 
+    /// How many of how many runs a `plan.txt` marked partial (an interrupted evaluation)
+    /// says were finished.
+    pub(crate) fn partial(text: &str) -> Option<(u64, u64)> {
+        text.lines().find_map(
+            |l| match l.split_whitespace().collect::<Vec<_>>().as_slice() {
+                ["partial", k, "of", n, "runs"] => Some((k.parse().ok()?, n.parse().ok()?)),
+                _ => None,
+            },
+        )
+    }
+
     pub(crate) fn parse(text: &str) -> anyhow::Result<Plan> {
         let mut plan = Plan {
             worlds: vec![],
@@ -197,6 +208,7 @@ impl Plan {
                     factory: None,
                 }),
                 ["runs", r] => plan.runs = r.parse()?,
+                ["partial", _, "of", _, "runs"] => {}
                 _ => bail!("unreadable plan line {line:?}"),
             }
         }

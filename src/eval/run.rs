@@ -8,8 +8,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use super::rows::{BadInput, ContactKind, ContactRow};
 use super::*;
-use crate::sim::{Flow, Frame, Observer, RunInfo, Simulation};
+use crate::sim::{Flow, Frame, Observer, RunInfo, Simulation, StopToken};
 use crate::world::{self, World};
 
 /// Header of `contacts.csv`: one row per contact that began. `a` is a robot; `b` the other
@@ -21,7 +22,7 @@ pub const CONTACTS_HEADER: &str =
 struct RunObserver {
     row: RowObserver,
     series: Vec<[f64; 4]>,
-    contacts: Vec<String>,
+    contacts: Vec<ContactRow>,
 }
 
 impl Observer for RunObserver {
@@ -32,19 +33,23 @@ impl Observer for RunObserver {
     fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         for e in &f.contacts.events {
             let (kind, a, b) = match e.pair {
-                crate::physics::ContactPairId::Robots(i, j) => ("robot-robot", i, j),
-                crate::physics::ContactPairId::RobotObstacle(i, k) => ("robot-obstacle", i, k),
+                crate::physics::ContactPairId::Robots(i, j) => (ContactKind::RobotRobot, i, j),
+                crate::physics::ContactPairId::RobotObstacle(i, k) => {
+                    (ContactKind::RobotObstacle, i, k)
+                }
             };
-            self.contacts.push(format!(
-                "{},{},{},{},{},{kind},{a},{b},{},{}",
-                run.world.name,
-                run.world.instance.unwrap_or(0),
-                run.controller,
-                fmt_num(run.noise),
-                f.step,
-                fmt_num(e.penetration),
-                fmt_num(e.normal_speed)
-            ));
+            self.contacts.push(ContactRow {
+                world: run.world.name.clone(),
+                instance: run.world.instance.unwrap_or(0),
+                method: run.controller.to_owned(),
+                noise: run.noise,
+                step: f.step,
+                kind,
+                a: a as u64,
+                b: b as u64,
+                penetration: e.penetration,
+                normal_speed: e.normal_speed,
+            });
         }
         let m = &f.metrics;
         self.series.push([
@@ -106,11 +111,21 @@ pub struct RunOutput {
     /// Its curve values, one per frame.
     pub series: Vec<[f64; 4]>,
     /// Its `contacts.csv` rows, in the order the contacts began.
-    pub contacts: Vec<String>,
+    pub contacts: Vec<ContactRow>,
 }
 
 /// Runs one (world instance, configuration) without recording.
 pub fn run_one(world: &World, instance: u64, config: &Config) -> anyhow::Result<RunOutput> {
+    run_until(world, instance, config, None)?.context("the run was stopped without a stop token")
+}
+
+/// [`run_one`], abandoned (`None`) at the next control step once `stop` is stopped.
+fn run_until(
+    world: &World,
+    instance: u64,
+    config: &Config,
+    stop: Option<&StopToken>,
+) -> anyhow::Result<Option<RunOutput>> {
     let w = world.instance(instance).map_err(anyhow::Error::msg)?;
     let mut obs = RunObserver {
         row: RowObserver::new(),
@@ -118,17 +133,23 @@ pub fn run_one(world: &World, instance: u64, config: &Config) -> anyhow::Result<
         contacts: Vec::new(),
     };
     let controller = config.controller(&w)?;
-    Simulation::builder(w)
+    let mut sim = Simulation::builder(w)
         .controller(controller)
         .noise(config.noise)
-        .observer(&mut obs)
-        .run()?
-        .ok()?;
-    Ok(RunOutput {
+        .observer(&mut obs);
+    if let Some(token) = stop {
+        sim = sim.stop_token(token.clone());
+    }
+    let outcome = sim.run()?;
+    if matches!(outcome.end, crate::sim::RunEnd::Interrupted) {
+        return Ok(None);
+    }
+    outcome.ok()?;
+    Ok(Some(RunOutput {
         record: obs.row.record(),
         series: obs.series,
         contacts: obs.contacts,
-    })
+    }))
 }
 
 /// Options of `gamenav eval`.
@@ -142,6 +163,30 @@ pub struct Options {
     /// Re-run every failed run with a recording (game internals included) into
     /// `out/failures/`, and list them in `summary.md`.
     pub record_failures: bool,
+    /// Continue the evaluation in `out` (`eval --resume`): run only the runs its journal
+    /// does not hold. Refused when `out` holds another evaluation.
+    pub resume: bool,
+    /// Stops the evaluation when stopped (a signal handler's, say): runs in flight are
+    /// abandoned, the files describe the finished runs and are marked partial, and
+    /// [`Summary::interrupted`] is set.
+    pub stop: Option<StopToken>,
+}
+
+impl Options {
+    /// Options for `plan` written into `out`: as many jobs as cores, unsharded, plain
+    /// progress lines, no failure recordings, a fresh evaluation, no stop token.
+    pub fn new(plan: Plan, out: impl Into<PathBuf>) -> Self {
+        Self {
+            plan,
+            out: out.into(),
+            jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            shard: None,
+            progress_bar: false,
+            record_failures: false,
+            resume: false,
+            stop: None,
+        }
+    }
 }
 
 /// A failed run with its recording (`--record-failures`).
@@ -181,131 +226,301 @@ pub(super) fn load_worlds(plan: &Plan) -> anyhow::Result<Vec<World>> {
         .collect()
 }
 
-/// Runs an evaluation and writes its files into `opts.out`.
-pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
-    let worlds = load_worlds(&opts.plan)?;
-    let keys: Vec<(usize, RunKey)> = opts
-        .plan
-        .keys()
-        .into_iter()
-        .enumerate()
-        .filter(|(i, _)| {
-            opts.shard
-                .is_none_or(|s| (*i as u64) % s.count == s.index - 1)
-        })
-        .collect();
-    std::fs::create_dir_all(&opts.out)
-        .with_context(|| format!("cannot create {}", opts.out.display()))?;
-    let total_runs = opts.plan.keys().len();
-    let results = Mutex::new(Results {
-        plan: opts.plan.clone(),
-        names: worlds.iter().map(|w| w.name.clone()).collect(),
-        max_steps: worlds.iter().map(|w| w.max_steps).collect(),
-        ideal: worlds.iter().map(|w| w.game.ideal_distance).collect(),
-        records: vec![None; total_runs],
-        contacts: vec![Vec::new(); total_runs],
-        curves: Curves::new(),
-    });
-    let progress = Progress::new(keys.len() as u64, opts.progress_bar);
-    let start = Instant::now();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.jobs.max(1))
-        .build()?;
-    let steps = std::sync::atomic::AtomicU64::new(0);
-    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    pool.install(|| {
-        use rayon::prelude::*;
-        // One task per run: rayon's default splitting hands out long stretches of runs that
-        // cannot be stolen once started, which left a core idle at the end.
-        keys.par_iter().with_max_len(1).for_each(|(index, key)| {
-            let world = &worlds[key.world];
-            let config = &opts.plan.configs[key.config];
-            match run_one(world, key.instance, config) {
-                Ok(run) => {
-                    steps.fetch_add(
-                        run.record.steps * world.robot_count() as u64,
-                        std::sync::atomic::Ordering::Relaxed,
-                    );
-                    let mut r = results.lock().expect("results lock");
-                    let max = r.max_steps[key.world] as usize;
-                    let curve = r
-                        .curves
-                        .entry((key.world, key.config))
-                        .or_insert_with(|| vec![[Sums::default(); 4]; max + 1]);
-                    add_series(curve, &run.series);
-                    r.records[*index] = Some(run.record);
-                    r.contacts[*index] = run.contacts;
-                }
-                Err(e) => {
-                    let mut slot = first_error.lock().expect("error lock");
-                    if slot.is_none() {
-                        *slot = Some(e.context(format!(
-                            "run {} instance {} {}",
-                            world.name,
-                            key.instance,
-                            config.label()
-                        )));
-                    }
-                }
-            }
-            progress.tick();
-        });
-    });
-    progress.finish();
-    if let Some(e) = first_error.into_inner().expect("error lock") {
-        return Err(e);
-    }
-    let wall = start.elapsed().as_secs_f64();
-    let results = results.into_inner().expect("results lock");
-    let failures = if opts.record_failures {
-        record_failures(opts, &worlds, &keys, &results.records, &pool)?
-    } else {
-        Vec::new()
-    };
-    write_outputs(&opts.out, &results, opts.shard, &failures)?;
-    Ok(Summary {
-        runs: keys.len() as u64,
-        robot_steps: steps.into_inner(),
-        wall,
-    })
+/// Where an evaluation starts: its journal open for appending, and the runs it already holds.
+struct Start {
+    journal: journal::Journal,
+    entries: Vec<journal::Entry>,
 }
 
-/// Adds one run's per-frame values to its curve; a run that stopped early (at its goal)
-/// holds its last values to the step limit.
-fn add_series(curve: &mut [[Sums; 4]], series: &[[f64; 4]]) {
-    let Some(last) = series.last() else { return };
-    for (step, sums) in curve.iter_mut().enumerate() {
-        let v = series.get(step).unwrap_or(last);
-        for k in 0..4 {
-            sums[k].add(v[k]);
+/// Opens (or creates) the journal of the evaluation `identity` in `out`; `None` when `out`
+/// already holds the complete evaluation and `resume` asks only for what is missing.
+fn start(out: &Path, identity: &journal::Identity, resume: bool) -> anyhow::Result<Option<Start>> {
+    let path = out.join(journal::FILE);
+    let dir = out.display();
+    if path.exists() {
+        let contents = journal::read(&path)?;
+        if !resume {
+            if !contents.entries.is_empty() {
+                return Err(BadInput(format!(
+                    "{dir} holds an unfinished evaluation ({} finished runs in {}): continue it with --resume (same options), or write to another --out",
+                    contents.entries.len(),
+                    journal::FILE
+                ))
+                .into());
+            }
+            return Ok(Some(Start {
+                journal: journal::Journal::create(&path, identity)?,
+                entries: Vec::new(),
+            }));
+        }
+        if let Some(why) = contents.identity.difference(identity) {
+            return Err(BadInput(format!(
+                "cannot resume {dir}: it belongs to another evaluation: {why}"
+            ))
+            .into());
+        }
+        if contents.torn > 0 {
+            eprintln!(
+                "eval: {}: dropped the last record, cut short by a crash ({} bytes)",
+                path.display(),
+                contents.torn
+            );
+        }
+        return Ok(Some(Start {
+            journal: journal::Journal::append_to(&path, contents.valid)?,
+            entries: contents.entries,
+        }));
+    }
+    if resume {
+        // No journal: a fresh directory, or a complete evaluation (its journal is removed
+        // once its files are written).
+        if let Ok(text) = std::fs::read_to_string(out.join("plan.txt")) {
+            let shard = std::fs::read_to_string(out.join("shard.txt"))
+                .map(|s| s.trim().to_owned())
+                .unwrap_or_default();
+            if Plan::partial(&text).is_some() {
+                return Err(BadInput(format!(
+                    "cannot resume {dir}: its plan.txt is marked partial but its {} is gone",
+                    journal::FILE
+                ))
+                .into());
+            }
+            let there = journal::Identity {
+                plan: text,
+                shard,
+                worlds: identity.worlds.clone(),
+            };
+            if let Some(why) = there.difference(identity) {
+                return Err(BadInput(format!(
+                    "cannot resume {dir}: it belongs to another evaluation: {why}"
+                ))
+                .into());
+            }
+            return Ok(None);
         }
     }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {dir}"))?;
+    Ok(Some(Start {
+        journal: journal::Journal::create(&path, identity)?,
+        entries: Vec::new(),
+    }))
 }
 
-/// Figures of an evaluation, for the closing print.
-pub struct Summary {
-    pub runs: u64,
-    pub robot_steps: u64,
-    pub wall: f64,
-}
-
-/// Re-runs every failed run with a recording into `out/failures/` (in parallel); each
-/// re-run must retrace its run (same step count), or the evaluation is in error.
-fn record_failures(
-    opts: &Options,
-    worlds: &[World],
-    keys: &[(usize, RunKey)],
-    records: &[Option<RunRecord>],
-    pool: &rayon::ThreadPool,
-) -> anyhow::Result<Vec<Failure>> {
-    let dir = opts.out.join("failures");
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+/// Runs an evaluation and writes its files into `opts.out`.
+///
+/// Every finished run is appended to `out/journal.bin` within a second (see the journal's
+/// format in the source, `src/eval/journal.rs`); with `opts.resume` an evaluation continues
+/// from its journal and ends with the files an uninterrupted one writes. When `opts.stop`
+/// stops it, the files describe the finished runs, marked partial.
+pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
+    let worlds = load_worlds(&opts.plan)?;
     let texts: Vec<String> = opts
         .plan
         .worlds
         .iter()
         .map(|p| world::read_text(p).map_err(anyhow::Error::from))
         .collect::<anyhow::Result<_>>()?;
+    let names: Vec<String> = worlds.iter().map(|w| w.name.clone()).collect();
+    let all_keys = opts.plan.keys();
+    let total_runs = all_keys.len();
+    let keys: Vec<(usize, RunKey)> = all_keys
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|(i, _)| {
+            opts.shard
+                .is_none_or(|s| (*i as u64) % s.count == s.index - 1)
+        })
+        .collect();
+    let identity = journal::Identity {
+        plan: opts.plan.describe(&names),
+        shard: opts
+            .shard
+            .map_or(String::new(), |s| format!("{}/{}", s.index, s.count)),
+        worlds: texts.iter().map(|t| journal::text_hash(t)).collect(),
+    };
+    let Some(Start { journal, entries }) = start(&opts.out, &identity, opts.resume)? else {
+        return Ok(Summary {
+            runs: 0,
+            robot_steps: 0,
+            wall: 0.0,
+            finished: keys.len() as u64,
+            total: keys.len() as u64,
+            resumed: keys.len() as u64,
+            interrupted: false,
+        });
+    };
+    let mut results = Results {
+        plan: opts.plan.clone(),
+        names: names.clone(),
+        max_steps: worlds.iter().map(|w| w.max_steps).collect(),
+        ideal: worlds.iter().map(|w| w.game.ideal_distance).collect(),
+        records: vec![None; total_runs],
+        contacts: vec![Vec::new(); total_runs],
+        curves: Curves::new(),
+    };
+    // The runs the journal holds, each checked against the plan.
+    let in_shard: std::collections::HashSet<usize> = keys.iter().map(|(i, _)| *i).collect();
+    let resumed = entries.len() as u64;
+    for e in entries {
+        let key = all_keys
+            .get(e.index)
+            .filter(|_| in_shard.contains(&e.index));
+        let r = &e.output.record;
+        let fits = key.is_some_and(|k| {
+            r.world == names[k.world]
+                && r.method == opts.plan.configs[k.config].method
+                && r.noise == opts.plan.configs[k.config].noise
+                && r.instance == k.instance
+        });
+        if !fits || results.records[e.index].is_some() {
+            return Err(BadInput(format!(
+                "{}: a record (run {}: {} {} instance {}) is not a run of this evaluation, or appears twice",
+                opts.out.join(journal::FILE).display(),
+                e.index,
+                r.world,
+                r.method,
+                r.instance
+            ))
+            .into());
+        }
+        results.add(all_keys[e.index], e.index, e.output);
+    }
+    let to_run: Vec<(usize, RunKey)> = keys
+        .iter()
+        .copied()
+        .filter(|(i, _)| results.records[*i].is_none())
+        .collect();
+    if resumed > 0 {
+        eprintln!(
+            "eval: resuming {}: {resumed} of {} runs already done, {} to run",
+            opts.out.display(),
+            keys.len(),
+            to_run.len()
+        );
+    }
+    let results = Mutex::new(results);
+    let journal = Mutex::new(journal);
+    let progress = Progress::new(to_run.len() as u64, opts.progress_bar);
+    let start = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs.max(1))
+        .build()?;
+    let steps = std::sync::atomic::AtomicU64::new(0);
+    let ran = std::sync::atomic::AtomicU64::new(0);
+    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    let stopped = || opts.stop.as_ref().is_some_and(StopToken::is_stopped);
+    pool.install(|| {
+        use rayon::prelude::*;
+        // One task per run: rayon's default splitting hands out long stretches of runs that
+        // cannot be stolen once started, which left a core idle at the end.
+        to_run.par_iter().with_max_len(1).for_each(|(index, key)| {
+            if stopped() || first_error.lock().expect("error lock").is_some() {
+                return;
+            }
+            let world = &worlds[key.world];
+            let config = &opts.plan.configs[key.config];
+            let outcome =
+                run_until(world, key.instance, config, opts.stop.as_ref()).and_then(|run| {
+                    let Some(run) = run else { return Ok(()) };
+                    let robot_steps = run.record.steps * world.robot_count() as u64;
+                    // On disk first: a run counts once it is in the journal.
+                    let frame = journal::encode_run(*index, &run);
+                    journal.lock().expect("journal lock").append(&frame)?;
+                    results.lock().expect("results lock").add(*key, *index, run);
+                    steps.fetch_add(robot_steps, std::sync::atomic::Ordering::Relaxed);
+                    ran.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    progress.tick();
+                    Ok(())
+                });
+            if let Err(e) = outcome {
+                let mut slot = first_error.lock().expect("error lock");
+                if slot.is_none() {
+                    *slot = Some(e.context(format!(
+                        "run {} instance {} {}",
+                        world.name,
+                        key.instance,
+                        config.label()
+                    )));
+                }
+            }
+        });
+    });
+    progress.finish();
+    let mut journal = journal.into_inner().expect("journal lock");
+    journal.sync()?;
+    if let Some(e) = first_error.into_inner().expect("error lock") {
+        return Err(e);
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let results = results.into_inner().expect("results lock");
+    let finished = keys
+        .iter()
+        .filter(|(i, _)| results.records[*i].is_some())
+        .count() as u64;
+    let mut complete = finished == keys.len() as u64;
+    let failures = if opts.record_failures && complete {
+        match record_failures(opts, &worlds, &texts, &keys, &results.records, &pool)? {
+            Some(f) => f,
+            None => {
+                complete = false;
+                Vec::new()
+            }
+        }
+    } else {
+        Vec::new()
+    };
+    let partial = (!complete).then_some(Partial {
+        finished,
+        total: keys.len() as u64,
+        failures_missing: finished == keys.len() as u64,
+    });
+    write_outputs(&opts.out, &results, opts.shard, &failures, partial)?;
+    if complete {
+        drop(journal);
+        let path = opts.out.join(journal::FILE);
+        std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
+    }
+    Ok(Summary {
+        runs: ran.into_inner(),
+        robot_steps: steps.into_inner(),
+        wall,
+        finished,
+        total: keys.len() as u64,
+        resumed,
+        interrupted: !complete,
+    })
+}
+
+/// Figures of an evaluation, for the closing print.
+pub struct Summary {
+    /// Runs run by this call (not those resumed from the journal).
+    pub runs: u64,
+    pub robot_steps: u64,
+    pub wall: f64,
+    /// Runs of the evaluation (or its shard) finished, resumed ones included, of `total`.
+    pub finished: u64,
+    pub total: u64,
+    /// Runs read back from the journal (`--resume`).
+    pub resumed: u64,
+    /// Stopped before the end (see [`Options::stop`]): the files are marked partial.
+    pub interrupted: bool,
+}
+
+/// Re-runs every failed run with a recording into `out/failures/` (in parallel); each
+/// re-run must retrace its run (same step count), or the evaluation is in error. A
+/// recording already there (from an interrupted evaluation, resumed) is kept. `None` when
+/// `opts.stop` stopped it: the recordings in flight are removed.
+fn record_failures(
+    opts: &Options,
+    worlds: &[World],
+    texts: &[String],
+    keys: &[(usize, RunKey)],
+    records: &[Option<RunRecord>],
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<Option<Vec<Failure>>> {
+    let dir = opts.out.join("failures");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let failed: Vec<(&RunKey, &RunRecord, Vec<&'static str>)> = keys
         .iter()
         .filter_map(|(i, key)| {
@@ -315,10 +530,10 @@ fn record_failures(
         })
         .collect();
     use rayon::prelude::*;
-    pool.install(|| {
+    let recorded: Vec<Option<Failure>> = pool.install(|| {
         failed
             .par_iter()
-            .map(|(key, record, why)| {
+            .map(|(key, record, why)| -> anyhow::Result<Option<Failure>> {
                 let config = &opts.plan.configs[key.config];
                 let name = format!(
                     "{}_{}{}_{}.rrd",
@@ -331,6 +546,20 @@ fn record_failures(
                     },
                     key.instance
                 );
+                let failure = Failure {
+                    world: worlds[key.world].name.clone(),
+                    config: config.label(),
+                    instance: key.instance,
+                    reasons: why.clone(),
+                    recording: Path::new("failures").join(&name),
+                };
+                let path = dir.join(&name);
+                if path.exists() {
+                    return Ok(Some(failure));
+                }
+                if opts.stop.as_ref().is_some_and(StopToken::is_stopped) {
+                    return Ok(None);
+                }
                 let w = worlds[key.world]
                     .instance(key.instance)
                     .map_err(anyhow::Error::msg)?;
@@ -345,17 +574,27 @@ fn record_failures(
                     config.noise,
                     None,
                 ));
-                let path = dir.join(&name);
-                let mut recorder = crate::record::Recorder::create(&path, &w, &options)?;
+                // Finished under another name (the recorder renames its file into place at
+                // the run's end, interrupted or not), renamed once the run is whole.
+                let partial = dir.join(format!("{name}.partial"));
+                let mut recorder = crate::record::Recorder::create(&partial, &w, &options)?;
                 let controller = config.controller(&w)?;
                 let mut stats = RowObserver::new();
-                Simulation::builder(w)
+                let mut sim = Simulation::builder(w)
                     .controller(controller)
                     .noise(config.noise)
                     .observer(&mut stats)
-                    .observer(&mut recorder)
-                    .run()?
-                    .ok()?;
+                    .observer(&mut recorder);
+                if let Some(token) = &opts.stop {
+                    sim = sim.stop_token(token.clone());
+                }
+                let outcome = sim.run()?;
+                if matches!(outcome.end, crate::sim::RunEnd::Interrupted) {
+                    drop(recorder);
+                    let _ = std::fs::remove_file(&partial);
+                    return Ok(None);
+                }
+                outcome.ok()?;
                 let s = stats.record();
                 anyhow::ensure!(
                     s.steps == record.steps,
@@ -363,17 +602,15 @@ fn record_failures(
                     s.steps,
                     record.steps
                 );
-                Ok(Failure {
-                    world: worlds[key.world].name.clone(),
-                    config: config.label(),
-                    instance: key.instance,
-                    reasons: why.clone(),
-                    recording: Path::new("failures").join(name),
-                })
+                std::fs::rename(&partial, &path)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                Ok(Some(failure))
             })
-            .collect()
-    })
+            .collect::<anyhow::Result<_>>()
+    })?;
+    Ok(recorded.into_iter().collect())
 }
+
 /// Progress on stderr: a bar with ETA on a terminal, plain lines otherwise.
 struct Progress {
     bar: Option<indicatif::ProgressBar>,

@@ -1,6 +1,6 @@
 //! One run's row of `runs.csv`, and the per-world tables of `summary.md` computed from rows.
 
-use anyhow::Context;
+use serde::{Deserialize, Serialize};
 
 use super::{Plan, fmt_num};
 use crate::summary::RunStats;
@@ -22,62 +22,88 @@ deadlock_step,deadlocked_robots,timeout";
 /// One run, as `runs.csv` holds it. Means are over the frames after the initial one;
 /// contacts count contacts that began; `min_nearest_obstacle` is the smallest
 /// surface-to-surface distance of any robot to any obstacle over the run.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
     pub world: String,
     pub instance: u64,
     /// The controller's name ([`crate::controller::Controller::name`]).
     pub method: String,
+    #[serde(serialize_with = "super::rows::num")]
     pub noise: f64,
     pub reached: bool,
     pub step_reached: Option<u64>,
     pub steps: u64,
+    #[serde(serialize_with = "super::rows::num")]
     pub final_cohesion: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub mean_cohesion: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub mean_abs_cohesion_error: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub final_connectivity: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub mean_connectivity: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub final_nearest_obstacle: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub mean_nearest_obstacle: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub min_nearest_obstacle: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub final_distance_to_goal: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub mean_distance_to_goal: f64,
     pub contacts_robot_robot: u64,
     pub contacts_robot_obstacle: u64,
     pub robot_robot_pair_steps: u64,
     pub robot_obstacle_pair_steps: u64,
+    #[serde(serialize_with = "super::rows::num")]
     pub deepest_penetration: f64,
+    #[serde(serialize_with = "super::rows::num")]
     pub iterations_mean: f64,
     pub iterations_max: u64,
     pub stability_failures: u64,
     /// Mean and largest Nash gap over the games with two players or more (none: no such
     /// game).
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub nash_gap_mean: Option<f64>,
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub nash_gap_max: Option<f64>,
     /// Share of those games with a gap below 1e-6, and at an equilibrium (also every
     /// strategy in its set; see [`crate::summary::GameTotals`]).
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub zero_gap_share: Option<f64>,
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub equilibrium_share: Option<f64>,
     /// The furthest a game's final strategy lay outside its strategy set, m.
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub max_infeasibility: Option<f64>,
     /// Mean and largest strategy error of the estimates over pairs and steps, m (none: the
     /// method estimates nothing).
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub estimation_error_mean: Option<f64>,
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub estimation_error_max: Option<f64>,
     /// Mean and largest error of the estimates as predicted positions, m.
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub prediction_error_mean: Option<f64>,
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub prediction_error_max: Option<f64>,
     /// Mean strategy error of a pair's estimates of each other in the steps before each
     /// robot-robot contact that began, m (none: no such contact).
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub estimation_error_before_contacts: Option<f64>,
     /// Standard navigation metrics (see [`crate::navigation`]).
     pub robots_arrived: u64,
     /// The step the last robot arrived, if all did.
     pub makespan: Option<u64>,
     /// Mean arrival time of the robots that arrived, s.
+    #[serde(serialize_with = "super::rows::opt_num")]
     pub mean_time_to_goal: Option<f64>,
+    #[serde(serialize_with = "super::rows::num")]
     pub path_length_ratio: f64,
     /// Smallest surface gap between two robots, m.
+    #[serde(serialize_with = "super::rows::num")]
     pub min_separation: f64,
     pub deadlock_step: Option<u64>,
     pub deadlocked_robots: u64,
@@ -195,135 +221,13 @@ impl RunRecord {
 
     /// The row, in [`HEADER`]'s column order; numbers in their shortest exact form.
     pub fn to_csv(&self) -> String {
-        let f = fmt_num;
-        [
-            self.world.clone(),
-            self.instance.to_string(),
-            self.method.clone(),
-            f(self.noise),
-            self.reached.to_string(),
-            self.step_reached.map_or(String::new(), |s| s.to_string()),
-            self.steps.to_string(),
-            f(self.final_cohesion),
-            f(self.mean_cohesion),
-            f(self.mean_abs_cohesion_error),
-            f(self.final_connectivity),
-            f(self.mean_connectivity),
-            f(self.final_nearest_obstacle),
-            f(self.mean_nearest_obstacle),
-            f(self.min_nearest_obstacle),
-            f(self.final_distance_to_goal),
-            f(self.mean_distance_to_goal),
-            self.contacts_robot_robot.to_string(),
-            self.contacts_robot_obstacle.to_string(),
-            self.robot_robot_pair_steps.to_string(),
-            self.robot_obstacle_pair_steps.to_string(),
-            f(self.deepest_penetration),
-            f(self.iterations_mean),
-            self.iterations_max.to_string(),
-            self.stability_failures.to_string(),
-            self.nash_gap_mean.map_or(String::new(), f),
-            self.nash_gap_max.map_or(String::new(), f),
-            self.zero_gap_share.map_or(String::new(), f),
-            self.equilibrium_share.map_or(String::new(), f),
-            self.max_infeasibility.map_or(String::new(), f),
-            self.estimation_error_mean.map_or(String::new(), f),
-            self.estimation_error_max.map_or(String::new(), f),
-            self.prediction_error_mean.map_or(String::new(), f),
-            self.prediction_error_max.map_or(String::new(), f),
-            self.estimation_error_before_contacts
-                .map_or(String::new(), f),
-            self.robots_arrived.to_string(),
-            self.makespan.map_or(String::new(), |s| s.to_string()),
-            self.mean_time_to_goal.map_or(String::new(), f),
-            f(self.path_length_ratio),
-            f(self.min_separation),
-            self.deadlock_step.map_or(String::new(), |s| s.to_string()),
-            self.deadlocked_robots.to_string(),
-            self.timeout.to_string(),
-        ]
-        .join(",")
+        super::rows::to_line(self)
     }
 
-    /// Reads a row written by [`Self::to_csv`].
+    /// Reads a row written by [`Self::to_csv`]; the error names the column that does not
+    /// parse as its type.
     pub fn from_csv(line: &str) -> anyhow::Result<Self> {
-        let v: Vec<&str> = line.split(',').collect();
-        let columns = HEADER.split(',').count();
-        anyhow::ensure!(
-            v.len() == columns,
-            "{} columns, expected {columns}",
-            v.len()
-        );
-        let num = |i: usize| -> anyhow::Result<f64> {
-            v[i].parse::<f64>()
-                .with_context(|| format!("column {i}: {:?} is not a number", v[i]))
-        };
-        let int = |i: usize| -> anyhow::Result<u64> {
-            v[i].parse::<u64>()
-                .with_context(|| format!("column {i}: {:?} is not a count", v[i]))
-        };
-        let opt_num = |i: usize| -> anyhow::Result<Option<f64>> {
-            if v[i].is_empty() {
-                Ok(None)
-            } else {
-                num(i).map(Some)
-            }
-        };
-        let opt_int = |i: usize| -> anyhow::Result<Option<u64>> {
-            if v[i].is_empty() {
-                Ok(None)
-            } else {
-                int(i).map(Some)
-            }
-        };
-        let mut r = RunRecord::new(v[0], int(1)?, v[2], num(3)?);
-        // The columns after the identity, in order.
-        let mut c = 3;
-        let mut next = || {
-            c += 1;
-            c
-        };
-        r.reached = v[next()] == "true";
-        r.step_reached = opt_int(next())?;
-        r.steps = int(next())?;
-        r.final_cohesion = num(next())?;
-        r.mean_cohesion = num(next())?;
-        r.mean_abs_cohesion_error = num(next())?;
-        r.final_connectivity = num(next())?;
-        r.mean_connectivity = num(next())?;
-        r.final_nearest_obstacle = num(next())?;
-        r.mean_nearest_obstacle = num(next())?;
-        r.min_nearest_obstacle = num(next())?;
-        r.final_distance_to_goal = num(next())?;
-        r.mean_distance_to_goal = num(next())?;
-        r.contacts_robot_robot = int(next())?;
-        r.contacts_robot_obstacle = int(next())?;
-        r.robot_robot_pair_steps = int(next())?;
-        r.robot_obstacle_pair_steps = int(next())?;
-        r.deepest_penetration = num(next())?;
-        r.iterations_mean = num(next())?;
-        r.iterations_max = int(next())?;
-        r.stability_failures = int(next())?;
-        r.nash_gap_mean = opt_num(next())?;
-        r.nash_gap_max = opt_num(next())?;
-        r.zero_gap_share = opt_num(next())?;
-        r.equilibrium_share = opt_num(next())?;
-        r.max_infeasibility = opt_num(next())?;
-        r.estimation_error_mean = opt_num(next())?;
-        r.estimation_error_max = opt_num(next())?;
-        r.prediction_error_mean = opt_num(next())?;
-        r.prediction_error_max = opt_num(next())?;
-        r.estimation_error_before_contacts = opt_num(next())?;
-        r.robots_arrived = int(next())?;
-        r.makespan = opt_int(next())?;
-        r.mean_time_to_goal = opt_num(next())?;
-        r.path_length_ratio = num(next())?;
-        r.min_separation = num(next())?;
-        r.deadlock_step = opt_int(next())?;
-        r.deadlocked_robots = int(next())?;
-        r.timeout = v[next()] == "true";
-        debug_assert_eq!(c + 1, columns);
-        Ok(r)
+        super::rows::from_line(line, HEADER)
     }
 }
 

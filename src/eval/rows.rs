@@ -1,0 +1,324 @@
+//! The rows of an evaluation's CSV files as typed records, written and read through the
+//! `csv` crate with serde: `runs.csv` ([`RunRecord`]), `contacts.csv` ([`ContactRow`]) and
+//! `curve_sums.csv` ([`CurveSumRow`]).
+//!
+//! Numbers are written in their shortest exact form ([`fmt_num`]: `0.1`, `1`, `inf`, `NaN`),
+//! an absent value as an empty field, so every file reads back to the same values and
+//! writes back to the same bytes. Reading checks every field against its type and says
+//! which file, line and column is wrong ([`BadInput`]).
+
+use std::path::Path;
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize, Serializer};
+
+use super::fmt_num;
+
+/// Bad input to `gamenav merge` or `eval --resume`: an unreadable or edited file, a row
+/// outside the plan, a directory of another evaluation. The command exits with code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// Serialises an `f64` as [`fmt_num`] writes it.
+pub(crate) fn num<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&fmt_num(*x))
+}
+
+/// Serialises an `Option<f64>` as [`fmt_num`] writes it, `None` as an empty field.
+pub(crate) fn opt_num<S: Serializer>(x: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match x {
+        Some(v) => s.serialize_str(&fmt_num(*v)),
+        None => s.serialize_str(""),
+    }
+}
+
+/// What kind of contact a `contacts.csv` row is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ContactKind {
+    /// Two robots; `b` is the other robot.
+    #[serde(rename = "robot-robot")]
+    RobotRobot,
+    /// A robot and an obstacle; `b` is the obstacle's index in the world file.
+    #[serde(rename = "robot-obstacle")]
+    RobotObstacle,
+}
+
+/// One row of `contacts.csv`: a contact that began.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactRow {
+    pub world: String,
+    pub instance: u64,
+    pub method: String,
+    #[serde(serialize_with = "num")]
+    pub noise: f64,
+    /// The control step the contact began at.
+    pub step: u64,
+    pub kind: ContactKind,
+    /// A robot.
+    pub a: u64,
+    /// The other robot, or the obstacle's index.
+    pub b: u64,
+    /// Deepest penetration of the contact, m.
+    #[serde(serialize_with = "num")]
+    pub penetration: f64,
+    /// Approach speed along the contact normal when it began, m/s.
+    #[serde(serialize_with = "num")]
+    pub normal_speed: f64,
+}
+
+/// One row of `curve_sums.csv`: the exact fixed-point sums of one curve metric at one step
+/// over the runs of a (world, configuration) (see [`super::Sums`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurveSumRow {
+    pub world: String,
+    pub method: String,
+    #[serde(serialize_with = "num")]
+    pub noise: f64,
+    pub step: u64,
+    pub metric: String,
+    pub n: u64,
+    pub sum: i128,
+    pub sumsq: i128,
+}
+
+/// Header of `curve_sums.csv`.
+pub const CURVE_SUMS_HEADER: &str = "world,method,noise,step,metric,n,sum,sumsq";
+
+/// Rows written as CSV under a header line, each ending with a newline.
+pub(crate) struct CsvText {
+    writer: csv::Writer<Vec<u8>>,
+}
+
+impl CsvText {
+    /// A file that starts with `header`.
+    pub fn new(header: &str) -> Self {
+        let mut bytes = header.as_bytes().to_vec();
+        bytes.push(b'\n');
+        Self {
+            writer: csv::WriterBuilder::new()
+                .has_headers(false)
+                .terminator(csv::Terminator::Any(b'\n'))
+                .from_writer(bytes),
+        }
+    }
+
+    /// Appends one row.
+    pub fn row(&mut self, row: &impl Serialize) -> anyhow::Result<()> {
+        Ok(self.writer.serialize(row)?)
+    }
+
+    /// The file's bytes.
+    pub fn finish(self) -> anyhow::Result<Vec<u8>> {
+        self.writer
+            .into_inner()
+            .map_err(|e| anyhow::anyhow!("cannot write CSV: {}", e.error()))
+    }
+}
+
+/// One row as a CSV line, without its newline.
+pub(crate) fn to_line(row: &impl Serialize) -> String {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    w.serialize(row).expect("a row serialises to memory");
+    let mut bytes = w.into_inner().expect("a row serialises to memory");
+    bytes.pop();
+    String::from_utf8(bytes).expect("CSV of UTF-8 fields is UTF-8")
+}
+
+/// One CSV line read back as a row; the error names the column.
+pub(crate) fn from_line<T: DeserializeOwned>(line: &str, header: &str) -> anyhow::Result<T> {
+    let mut text = String::with_capacity(header.len() + line.len() + 2);
+    text.push_str(header);
+    text.push('\n');
+    text.push_str(line);
+    text.push('\n');
+    let rows = parse::<T>(Path::new("row"), &text, header).map_err(|e| anyhow::anyhow!("{e}"))?;
+    match <[(u64, T); 1]>::try_from(rows) {
+        Ok([(_, row)]) => Ok(row),
+        Err(rows) => anyhow::bail!("{} rows in one line", rows.len()),
+    }
+}
+
+/// Every row of the CSV file at `path`, with its line number; the header must be `header`.
+pub(crate) fn read<T: DeserializeOwned>(
+    path: &Path,
+    header: &str,
+) -> Result<Vec<(u64, T)>, BadInput> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| BadInput(format!("cannot read {}: {e}", path.display())))?;
+    parse(path, &text, header)
+}
+
+/// [`read`] on the file's text.
+fn parse<T: DeserializeOwned>(
+    path: &Path,
+    text: &str,
+    header: &str,
+) -> Result<Vec<(u64, T)>, BadInput> {
+    let first = text.lines().next().unwrap_or("");
+    if first != header {
+        return Err(BadInput(format!(
+            "{}:1: the header is not {header:?}",
+            path.display()
+        )));
+    }
+    let columns: Vec<&str> = header.split(',').collect();
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(false)
+        .from_reader(text.as_bytes());
+    let mut rows = Vec::new();
+    let mut record = csv::StringRecord::new();
+    loop {
+        let line = reader.position().line();
+        match reader.read_record(&mut record) {
+            Ok(false) => break,
+            Ok(true) => {}
+            Err(e) => {
+                return Err(BadInput(format!(
+                    "{}:{}: {}",
+                    path.display(),
+                    e.position().map_or(line, |p| p.line()),
+                    csv_error_text(e.kind())
+                )));
+            }
+        }
+        let line = record.position().map_or(line, |p| p.line());
+        match record.deserialize::<T>(None) {
+            Ok(row) => rows.push((line, row)),
+            Err(e) => {
+                let what = match e.kind() {
+                    csv::ErrorKind::Deserialize { err, .. } => {
+                        let field = err.field().map(|k| k as usize);
+                        match field {
+                            Some(k) => format!(
+                                "column {} ({}): {:?}: {}",
+                                k + 1,
+                                columns.get(k).copied().unwrap_or("?"),
+                                record.get(k).unwrap_or(""),
+                                err.kind()
+                            ),
+                            None => err.kind().to_string(),
+                        }
+                    }
+                    other => csv_error_text(other),
+                };
+                return Err(BadInput(format!("{}:{line}: {what}", path.display())));
+            }
+        }
+    }
+    Ok(rows)
+}
+
+fn csv_error_text(kind: &csv::ErrorKind) -> String {
+    match kind {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => format!("{len} fields, expected {expected_len}"),
+        csv::ErrorKind::Utf8 { err, .. } => format!("not UTF-8 ({err})"),
+        other => format!("{other:?}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::{CONTACTS_HEADER, RunRecord, table};
+
+    /// The header serde derives from a record's fields.
+    fn derived_header(row: &impl Serialize) -> String {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(row).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        text.lines().next().unwrap().to_owned()
+    }
+
+    fn contact() -> ContactRow {
+        ContactRow {
+            world: "w".into(),
+            instance: 3,
+            method: "game".into(),
+            noise: 0.1,
+            step: 40,
+            kind: ContactKind::RobotObstacle,
+            a: 2,
+            b: 7,
+            penetration: 1e-7,
+            normal_speed: 0.25,
+        }
+    }
+
+    #[test]
+    fn the_headers_are_the_records_fields_in_order() {
+        assert_eq!(
+            derived_header(&RunRecord::new("w", 0, "game", 0.0)),
+            table::HEADER
+        );
+        assert_eq!(derived_header(&contact()), CONTACTS_HEADER);
+        let sums = CurveSumRow {
+            world: "w".into(),
+            method: "game".into(),
+            noise: 0.0,
+            step: 0,
+            metric: "cohesion".into(),
+            n: 1,
+            sum: -5,
+            sumsq: 25,
+        };
+        assert_eq!(derived_header(&sums), CURVE_SUMS_HEADER);
+    }
+
+    #[test]
+    fn rows_are_written_as_before_and_read_back_exactly() {
+        // Numbers in their shortest exact form, as `format!("{x}")` writes them; absent
+        // values empty.
+        assert_eq!(
+            to_line(&contact()),
+            "w,3,game,0.1,40,robot-obstacle,2,7,0.0000001,0.25"
+        );
+        let back: ContactRow = from_line(&to_line(&contact()), CONTACTS_HEADER).unwrap();
+        assert_eq!(back, contact());
+        let mut r = RunRecord::new("w", 1, "game", 0.1);
+        r.mean_cohesion = 1.0 / 3.0;
+        r.final_distance_to_goal = -0.0;
+        r.nash_gap_mean = Some(2.5e-300);
+        let line = r.to_csv();
+        assert!(
+            line.starts_with("w,1,game,0.1,false,,0,0,0.3333333333333333,"),
+            "{line}"
+        );
+        // NaN is not equal to itself: compare the lines, and the bits of the others.
+        let back = RunRecord::from_csv(&line).unwrap();
+        assert_eq!(back.to_csv(), line);
+        assert_eq!(back.mean_cohesion, r.mean_cohesion);
+        assert_eq!(back.final_distance_to_goal.to_bits(), (-0.0f64).to_bits());
+        assert!(back.path_length_ratio.is_nan() && back.min_separation == f64::INFINITY);
+    }
+
+    #[test]
+    fn a_bad_field_is_named_with_its_line_and_column() {
+        let text = format!(
+            "{CONTACTS_HEADER}\n{}\nw,3,game,0.1,40,robot-wall,2,7,0,0.25\n",
+            to_line(&contact())
+        );
+        let e = parse::<ContactRow>(Path::new("c.csv"), &text, CONTACTS_HEADER)
+            .err()
+            .unwrap();
+        assert!(
+            e.0.starts_with("c.csv:3: column 6 (kind): \"robot-wall\""),
+            "{e}"
+        );
+        let text = format!("{CONTACTS_HEADER}\nw,3,game\n");
+        let e = parse::<ContactRow>(Path::new("c.csv"), &text, CONTACTS_HEADER)
+            .err()
+            .unwrap();
+        assert_eq!(e.0, "c.csv:2: 3 fields, expected 10");
+        let e = parse::<ContactRow>(Path::new("c.csv"), "a,b\n", CONTACTS_HEADER)
+            .err()
+            .unwrap();
+        assert!(e.0.starts_with("c.csv:1: the header is not"), "{e}");
+    }
+}
