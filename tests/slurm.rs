@@ -1,9 +1,10 @@
 //! The README's Slurm job-array script on a real single-node Slurm cluster (Debian's
 //! `slurm-wlm` and `munge`, installed by `.ci/run` and started and stopped here by
-//! `.ci/slurm.sh`): a 4-task array of `eval --shard K/4`; task 4's time limit cut to one
-//! minute, so that Slurm's SIGTERM (the script's `--signal=B:TERM@120`) stops it with its
-//! finished runs written (exit 130, state FAILED); task 4 resubmitted, resuming; `merge` as
-//! a job depending on it; the merged files byte-identical to an unsharded evaluation's.
+//! `.ci/slurm.sh`): a 4-task array of `eval --shard K/4`; task 1's time limit cut to one
+//! minute once it has finished a run, so that Slurm's SIGTERM (the script's
+//! `--signal=B:TERM@120`, sent at the next 30-s time-limit check) stops it with its finished
+//! runs written (exit 130, state FAILED); task 1 resubmitted, resuming; `merge` as a job
+//! depending on it; the merged files byte-identical to an unsharded evaluation's.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -14,12 +15,12 @@ const WORLD: &str = r#"
 World(
     name: "slurm",
     seed: 11,
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 150),
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 600),
     team: (
-        start: Grid(count: 8, columns: 4, spacing: 1.5, center: (0.0, 0.0)),
+        start: Grid(count: 24, columns: 6, spacing: 1.5, center: (-6.0, 0.0)),
         radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
     ),
-    goal: Fixed((10.0, 0.0)),
+    goal: Fixed((40.0, 0.0)),
     reach_threshold: 1.0,
     obstacles: [
         Point(center: (4.0, 0.5), radius: 0.15),
@@ -37,9 +38,27 @@ World(
 )
 "#;
 
-/// Instances per method: each shard's share must outlast the SIGTERM that Slurm sends at
-/// its next time-limit check (up to 30 s after the limit is cut).
-const RUNS: &str = "40";
+/// CPU seconds of one shard: it must outlast the SIGTERM that Slurm sends at its next
+/// time-limit check, up to 30 s after the limit is cut.
+const SHARD_SECONDS: f64 = 40.0;
+
+/// Finished runs in an evaluation's journal (its format: `src/eval/journal.rs`).
+fn journal_runs(dir: &Path) -> usize {
+    let Ok(b) = std::fs::read(dir.join("journal.bin")) else {
+        return 0;
+    };
+    let mut at = b"gamenav-journal 1\n".len();
+    let mut frames = 0usize;
+    while let Some(head) = b.get(at..at + 8) {
+        let len = u32::from_le_bytes(head[..4].try_into().unwrap()) as usize;
+        if at + 8 + len > b.len() {
+            break;
+        }
+        at += 8 + len;
+        frames += 1;
+    }
+    frames.saturating_sub(1)
+}
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -145,16 +164,20 @@ impl Drop for Cluster {
     }
 }
 
-fn files(dir: &Path) -> Vec<PathBuf> {
-    let mut v = vec![];
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            v.extend(files(&p));
-        } else {
-            v.push(p.strip_prefix(dir).unwrap().to_owned());
+/// Every file under `root`, relative to it.
+fn files(root: &Path) -> Vec<PathBuf> {
+    fn walk(dir: &Path, root: &Path, v: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, root, v);
+            } else {
+                v.push(p.strip_prefix(root).unwrap().to_owned());
+            }
         }
     }
+    let mut v = vec![];
+    walk(root, root, &mut v);
     v.sort();
     v
 }
@@ -167,34 +190,63 @@ fn the_readme_job_array_survives_a_time_limit_and_merges_into_the_unsharded_file
     let w = work.path();
     std::fs::write(w.join("slurm.ron"), WORLD).unwrap();
     std::fs::write(w.join("eval.sbatch"), readme_job_script()).unwrap();
+    // How long a run takes here decides the plan's size: each shard about SHARD_SECONDS.
+    let calibrate = Instant::now();
+    let c = Command::new(env!("CARGO_BIN_EXE_gamenav"))
+        .args([
+            "eval",
+            "--worlds",
+            "slurm.ron",
+            "--methods",
+            "game",
+            "--runs",
+            "2",
+        ])
+        .args(["--jobs", "1", "--out", "calibrate"])
+        .current_dir(w)
+        .output()
+        .unwrap();
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    let per_run = calibrate.elapsed().as_secs_f64() / 2.0;
+    let per_shard = ((SHARD_SECONDS / per_run).ceil() as usize).max(4);
+    let runs = (4 * per_shard).to_string();
+    eprintln!("slurm test: {per_run:.1} s per run, {per_shard} runs per shard");
     let eval_args = [
         "--worlds",
         "slurm.ron",
         "--methods",
         "game",
-        "greedy",
         "--runs",
-        RUNS,
+        &runs,
     ];
-    // The array, as the README submits it (one CPU per task on this 2-core node), and task
-    // 4's time limit cut to a minute: below the script's 120-s warning, so Slurm sends
-    // SIGTERM at its next check.
+    // The array, as the README submits it (one CPU per task on this 2-core node).
     let mut submit = vec!["--parsable", "--cpus-per-task=1", "eval.sbatch"];
     submit.extend(eval_args);
     let jid = cluster.cmd(w, "sbatch", &submit);
+    // Once task 1 has finished a run, its time limit is cut to a minute: below the
+    // script's 120-s warning, so Slurm sends SIGTERM at its next check.
+    let wait = Instant::now();
+    while journal_runs(&w.join("shards/1")) < 1 {
+        assert!(
+            wait.elapsed() < Duration::from_secs(300),
+            "task 1 finished no run"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
     cluster.cmd(
         w,
         "scontrol",
-        &["update", &format!("JobId={jid}_4"), "TimeLimit=00:01:00"],
+        &["update", &format!("JobId={jid}_1"), "TimeLimit=00:01:00"],
     );
+    // The README's merge command, with this build's binary.
     let merge_script = format!(
-        "{} merge shards/1 shards/2 shards/3 shards/4 --out merged",
+        "{} merge shards/* --out merged",
         env!("CARGO_BIN_EXE_gamenav")
     );
     // Meanwhile, the same evaluation unsharded, for comparison.
     let mut whole_args = vec!["eval"];
     whole_args.extend(eval_args);
-    whole_args.extend(["--jobs", "1", "--out", "whole"]);
+    whole_args.extend(["--jobs", "2", "--out", "whole"]);
     let whole = Command::new(env!("CARGO_BIN_EXE_gamenav"))
         .args(&whole_args)
         .current_dir(w)
@@ -205,7 +257,46 @@ fn the_readme_job_array_survives_a_time_limit_and_merges_into_the_unsharded_file
         "{}",
         String::from_utf8_lossy(&whole.stderr)
     );
-    for k in 1..=3 {
+    // Task 1: stopped by Slurm's SIGTERM with its finished runs written, marked partial.
+    let (state, code) = cluster.wait(w, &format!("{jid}_1"), Duration::from_secs(600));
+    assert_eq!(
+        (state.as_str(), code.as_str()),
+        ("FAILED", "130:0"),
+        "task 1"
+    );
+    let log = std::fs::read_to_string(w.join(format!("slurm-{jid}_1.out"))).unwrap();
+    assert!(log.contains("eval: interrupted: "), "{log}");
+    let plan = std::fs::read_to_string(w.join("shards/1/plan.txt")).unwrap();
+    let partial = plan.lines().last().unwrap().to_owned();
+    let rows = std::fs::read_to_string(w.join("shards/1/runs.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(
+        partial == format!("partial {rows} of {per_shard} runs") && rows > 0 && rows < per_shard,
+        "{plan}, {rows} rows"
+    );
+    // Task 1 resubmitted, as the README says: it resumes; merge depends on it.
+    let mut again = vec![
+        "--parsable",
+        "--cpus-per-task=1",
+        "--array=1",
+        "eval.sbatch",
+    ];
+    again.extend(eval_args);
+    let jid1 = cluster.cmd(w, "sbatch", &again);
+    let merge = cluster.cmd(
+        w,
+        "sbatch",
+        &[
+            "--parsable",
+            &format!("--dependency=afterok:{jid}_2:{jid}_3:{jid}_4:{jid1}"),
+            "--wrap",
+            &merge_script,
+        ],
+    );
+    for k in 2..=4 {
         let (state, code) = cluster.wait(w, &format!("{jid}_{k}"), Duration::from_secs(600));
         assert_eq!(
             (state.as_str(), code.as_str()),
@@ -213,55 +304,15 @@ fn the_readme_job_array_survives_a_time_limit_and_merges_into_the_unsharded_file
             "task {k}"
         );
     }
-    // Task 4: stopped by Slurm's SIGTERM with its finished runs written, marked partial.
-    let (state, code) = cluster.wait(w, &format!("{jid}_4"), Duration::from_secs(600));
-    assert_eq!(
-        (state.as_str(), code.as_str()),
-        ("FAILED", "130:0"),
-        "task 4"
-    );
-    let log = std::fs::read_to_string(w.join(format!("slurm-{jid}_4.out"))).unwrap();
-    assert!(log.contains("eval: interrupted: "), "{log}");
-    let plan = std::fs::read_to_string(w.join("shards/4/plan.txt")).unwrap();
-    let partial = plan.lines().last().unwrap().to_owned();
-    assert!(partial.starts_with("partial "), "{plan}");
-    let rows = std::fs::read_to_string(w.join("shards/4/runs.csv"))
-        .unwrap()
-        .lines()
-        .count()
-        - 1;
-    assert!(
-        partial.starts_with(&format!("partial {rows} of 20 runs")) && rows > 0,
-        "{partial}, {rows} rows"
-    );
-    // Task 4 resubmitted, as the README says: it resumes; merge depends on it.
-    let mut again = vec![
-        "--parsable",
-        "--cpus-per-task=1",
-        "--array=4",
-        "eval.sbatch",
-    ];
-    again.extend(eval_args);
-    let jid4 = cluster.cmd(w, "sbatch", &again);
-    let merge = cluster.cmd(
-        w,
-        "sbatch",
-        &[
-            "--parsable",
-            &format!("--dependency=afterok:{jid4}"),
-            "--wrap",
-            &merge_script,
-        ],
-    );
-    let (state, code) = cluster.wait(w, &format!("{jid4}_4"), Duration::from_secs(600));
+    let (state, code) = cluster.wait(w, &format!("{jid1}_1"), Duration::from_secs(600));
     assert_eq!(
         (state.as_str(), code.as_str()),
         ("COMPLETED", "0:0"),
-        "task 4 again"
+        "task 1 again"
     );
-    let log = std::fs::read_to_string(w.join(format!("slurm-{jid4}_4.out"))).unwrap();
+    let log = std::fs::read_to_string(w.join(format!("slurm-{jid1}_1.out"))).unwrap();
     assert!(
-        log.contains(&format!("already done, {} to run", 20 - rows)),
+        log.contains(&format!("already done, {} to run", per_shard - rows)),
         "the resubmitted task resumed: {log}"
     );
     let (state, code) = cluster.wait(w, &merge, Duration::from_secs(300));
