@@ -365,7 +365,8 @@ mod tests {
             let c = read(&path).unwrap();
             assert_eq!(c.entries.len(), 1, "cut at {cut}");
             assert_eq!(c.valid, whole);
-            assert_eq!(c.entries[0].output.record, run(0).record);
+            // (NaN fields: compare the rows.)
+            assert_eq!(c.entries[0].output.record.to_csv(), run(0).record.to_csv());
         }
         for at in whole as usize..bytes.len() {
             let mut b = bytes.clone();
@@ -381,7 +382,7 @@ mod tests {
         assert_eq!(c.entries.len(), 2);
         assert_eq!(c.torn, 0);
         let back = &c.entries[1].output;
-        assert_eq!(back.record, run(1).record);
+        assert_eq!(back.record.to_csv(), run(1).record.to_csv());
         assert_eq!(c.entries[1].index, 1);
         for (a, b) in back.series.iter().zip(&run(1).series) {
             for k in 0..4 {

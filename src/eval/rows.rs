@@ -201,7 +201,25 @@ fn parse<T: DeserializeOwned>(
                                 record.get(k).unwrap_or(""),
                                 err.kind()
                             ),
-                            None => err.kind().to_string(),
+                            // serde's own messages (an unknown enum variant) carry no
+                            // column: the field whose value they quote.
+                            None => {
+                                let message = err.kind().to_string();
+                                let quoted = (0..record.len()).find(|&k| {
+                                    record.get(k).is_some_and(|v| {
+                                        !v.is_empty() && message.contains(&format!("`{v}`"))
+                                    })
+                                });
+                                match quoted {
+                                    Some(k) => format!(
+                                        "column {} ({}): {:?}: {message}",
+                                        k + 1,
+                                        columns.get(k).copied().unwrap_or("?"),
+                                        record.get(k).unwrap_or("")
+                                    ),
+                                    None => message,
+                                }
+                            }
                         }
                     }
                     other => csv_error_text(other),
