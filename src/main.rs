@@ -58,6 +58,11 @@ enum Command {
         /// Replace the world file's seed.
         #[arg(long, value_name = "N")]
         seed: Option<u64>,
+        /// Set a numeric world-file field, by its path in the schema (e.g.
+        /// `--set controller.tau=0.7 --set team.max_acceleration=2`); the changed world is
+        /// validated, and its recording carries it (`--reproduce` re-runs it). Repeatable.
+        #[arg(long = "set", value_name = "PATH=VALUE", conflicts_with = "reproduce")]
+        set: Vec<world::set::Setting>,
         /// Replace the world's step limit (control steps).
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=world::MAX_STEPS))]
         steps: Option<u64>,
@@ -210,7 +215,24 @@ enum Command {
     Check {
         /// World file (RON).
         world: PathBuf,
+        /// Set a numeric world-file field first (as `run --set`). Repeatable.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<world::set::Setting>,
     },
+}
+
+/// The (field, value) pairs of `--set` options that give one value each.
+fn single_values(set: &[world::set::Setting]) -> Result<Vec<(String, f64)>, BadArgument> {
+    set.iter()
+        .map(|s| match s.values.as_slice() {
+            [v] => Ok((s.path.clone(), *v)),
+            many => Err(BadArgument(format!(
+                "--set {}: one value here, got {} (sweeping values is `eval`'s)",
+                s.path,
+                many.len()
+            ))),
+        })
+        .collect()
 }
 
 fn parse_factor(s: &str) -> Result<f64, String> {
@@ -276,8 +298,10 @@ fn default_recording(world: &Path) -> PathBuf {
 
 fn execute(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Check { world } => {
-            let w = world::load(&world)?;
+        Command::Check { world, set } => {
+            let text = world::read_text(&world)?;
+            let text = world::set::apply_to_text(&text, &world, &single_values(&set)?)?;
+            let w = world::parse(&text, &world)?;
             println!("{}: ok", world.display());
             println!("{}", w.describe());
             for warning in w.warnings() {
@@ -441,6 +465,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             world,
             out,
             seed,
+            set,
             steps,
             no_record,
             instance,
@@ -488,6 +513,11 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 }
                 None => {
                     let text = world::read_text(&world)?;
+                    let text = if set.is_empty() {
+                        text
+                    } else {
+                        world::set::apply_to_text(&text, &world, &single_values(&set)?)?
+                    };
                     let w = world::parse_with_seed(&text, &world, seed)?;
                     let method = method.unwrap_or(w.method);
                     let spec = gamenav::record::RunSpec::new(

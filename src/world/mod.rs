@@ -1,6 +1,7 @@
 //! World files: loading (RON), validation, and the checked [`World`] everything downstream uses.
 
 pub mod schema;
+pub mod set;
 mod validate;
 
 pub use validate::validate;
@@ -45,6 +46,14 @@ pub enum WorldError {
     Invalid {
         path: PathBuf,
         field: String,
+        message: String,
+    },
+    /// A `--set PATH=VALUE` that cannot apply: no such field, or not a number.
+    #[error("{path}: --set {field}={}: {message}", crate::eval::fmt_num(*value))]
+    Setting {
+        path: PathBuf,
+        field: String,
+        value: f64,
         message: String,
     },
 }
@@ -231,27 +240,34 @@ pub fn parse(text: &str, path: &Path) -> Result<World, WorldError> {
 
 /// Like [`parse`], with the file's seed replaced by `seed` when given.
 pub fn parse_with_seed(text: &str, path: &Path, seed: Option<u64>) -> Result<World, WorldError> {
-    let mut file: WorldFile =
-        ron::Options::default()
-            .from_str(text)
-            .map_err(|e| WorldError::Parse {
-                path: path.to_owned(),
-                line: e.span.start.line,
-                col: e.span.start.col,
-                message: e.code.to_string(),
-            })?;
+    let mut file = parse_file(text, path)?;
     if let Some(seed) = seed {
         file.seed = seed;
     }
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "world".into());
-    validate(file, &stem).map_err(|(field, message)| WorldError::Invalid {
+    validate(file, &stem(path)).map_err(|(field, message)| WorldError::Invalid {
         path: path.to_owned(),
         field,
         message,
     })
+}
+
+/// World-file text parsed into its serde types, not yet validated.
+pub(crate) fn parse_file(text: &str, path: &Path) -> Result<WorldFile, WorldError> {
+    ron::Options::default()
+        .from_str(text)
+        .map_err(|e| WorldError::Parse {
+            path: path.to_owned(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })
+}
+
+/// The default world name of the file at `path`: its stem.
+pub(crate) fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "world".into())
 }
 
 impl World {

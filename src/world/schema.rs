@@ -4,7 +4,7 @@
 //! `#[serde(default)]` whose value is documented here and in docs/world-schema.md. Validation
 //! (`super::validate`) turns a [`WorldFile`] into a checked [`super::World`].
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::controller::game::GameParams;
 
@@ -12,7 +12,7 @@ use crate::controller::game::GameParams;
 pub type P2 = (f64, f64);
 
 /// Top level of a world file.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, rename = "World")]
 pub struct WorldFile {
     /// Display name; defaults to the file stem.
@@ -41,7 +41,7 @@ pub struct WorldFile {
 }
 
 /// Ranges of the randomised instances: each offset is drawn uniformly in [-x, x] x [-y, y].
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RandomizeSpec {
     /// Offset of the whole starting formation, m. Default (0, 0).
@@ -67,7 +67,7 @@ pub struct RandomizeSpec {
 }
 
 /// Time stepping.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimulationSpec {
     /// Physics step, s.
@@ -86,7 +86,7 @@ pub struct SimulationSpec {
 }
 
 /// The robots: identical disks.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TeamSpec {
     /// Start positions.
@@ -102,7 +102,7 @@ pub struct TeamSpec {
 }
 
 /// Start positions of the team.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub enum StartSpec {
     /// `count` robots in rows of `columns`, `spacing` apart, centred on `center`; each
@@ -122,7 +122,7 @@ pub enum StartSpec {
 }
 
 /// The team's goal.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub enum GoalSpec {
     /// A fixed point.
@@ -141,7 +141,7 @@ pub enum GoalSpec {
 }
 
 /// A fixed obstacle.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub enum ObstacleSpec {
     /// The paper's point obstacle: a small fixed disk.
@@ -164,7 +164,7 @@ pub enum ObstacleSpec {
 }
 
 /// The controller and its parameters (Section III of the paper).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
     /// Controller name. Default "game".
@@ -213,7 +213,7 @@ pub struct ControllerSpec {
 }
 
 /// How a robot models its neighbours' goals when every robot has its own.
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
 pub enum NeighbourGoalsSpec {
     /// Inferred from the neighbour's sensed velocity: the point it would reach in 10 s at
     /// that velocity (a still neighbour wants to stay). Communication-free and uses only
@@ -227,7 +227,7 @@ pub enum NeighbourGoalsSpec {
 }
 
 /// Action rule of the game controller.
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
 pub enum ActionSpec {
     /// The paper's a = -grad J / |grad J|: always a full step of length alpha.
     Unit,
