@@ -300,7 +300,11 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Check { world, set } => {
             let text = world::read_text(&world)?;
-            let text = world::set::apply_to_text(&text, &world, &single_values(&set)?)?;
+            let text = if set.is_empty() {
+                text
+            } else {
+                world::set::apply_to_text(&text, &world, &single_values(&set)?)?
+            };
             let w = world::parse(&text, &world)?;
             println!("{}: ok", world.display());
             println!("{}", w.describe());

@@ -118,6 +118,16 @@ fn parse_values(text: &str) -> Result<Vec<f64>, String> {
 /// naming the field and the value.
 pub fn apply_to_text(text: &str, path: &Path, set: &[(String, f64)]) -> Result<String, WorldError> {
     let file = super::parse_file(text, path)?;
+    if set.is_empty() {
+        return Ok(text.to_owned());
+    }
+    // The file as written must be valid first: its own errors are reported as without
+    // --set (and a non-finite value, which the round trip cannot carry, is one).
+    validate(file.clone(), &super::stem(path)).map_err(|(field, message)| WorldError::Invalid {
+        path: path.to_owned(),
+        field,
+        message,
+    })?;
     let file = apply(file, set).map_err(|(field, value, message)| WorldError::Setting {
         path: path.to_owned(),
         field,
@@ -275,7 +285,8 @@ mod tests {
     fn a_setting_changes_that_field_alone() {
         let path = Path::new("w.ron");
         let before = super::super::parse(WORLD, path).unwrap();
-        let same = super::super::parse(&set(&[]).unwrap(), path).unwrap();
+        // The field's own value: the same world, through the round trip.
+        let same = super::super::parse(&set(&[("controller.tau", 0.6)]).unwrap(), path).unwrap();
         assert_eq!(format!("{before:?}"), format!("{same:?}"));
         let text = set(&[("controller.tau", 0.7), ("team.start.Grid.spacing", 2.0)]).unwrap();
         let after = super::super::parse(&text, path).unwrap();
@@ -308,6 +319,12 @@ mod tests {
         assert!(msg(&[("controller.predictive_constraints", 1.0)]).contains("true or false"));
         assert!(msg(&[("goal", 1.0)]).contains("not a numeric field"));
         assert!(msg(&[("simulation.max_steps", 2.5)]).contains("takes a whole number"));
+        // The file's own error first, as without --set (NaN cannot cross the round trip).
+        let nan = WORLD.replace("beta1: 1.0", "beta1: NaN");
+        let e = apply_to_text(&nan, Path::new("w.ron"), &[("controller.tau".into(), 0.7)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("w.ron: field `controller.beta1`"), "{e}");
         let m = msg(&[("team.radius", -0.25)]);
         assert!(
             m.contains("field `team.radius`") && m.ends_with("(with --set team.radius=-0.25)"),
