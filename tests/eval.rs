@@ -13,40 +13,6 @@ use gamenav::geom::v2;
 use gamenav::sim::Simulation;
 use rand::SeedableRng;
 
-/// A small, quick world with randomised instances.
-const SMALL: &str = r#"
-World(
-    name: "small",
-    seed: 5,
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 120),
-    team: (
-        start: Grid(count: 5, columns: 3, spacing: 1.5, center: (0.0, 0.0)),
-        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
-    ),
-    goal: Fixed((9.0, 0.0)),
-    reach_threshold: 1.0,
-    obstacles: [
-        Point(center: (4.0, 0.5), radius: 0.15),
-        Point(center: (5.5, -1.0), radius: 0.15),
-        Square(center: (6.0, 3.0), side: 1.5),
-    ],
-    controller: (
-        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
-        sensing_distance: 3.5,
-    ),
-    randomize: (
-        start_offset: (1.0, 1.0), start_rotation_deg: 20.0, robot_jitter: 0.2,
-        obstacle_offset: (0.5, 0.5), obstacle_rotation_deg: 10.0, goal_offset: (1.0, 1.0),
-    ),
-)
-"#;
-
-fn small_world(dir: &Path) -> PathBuf {
-    let p = dir.join("small.ron");
-    std::fs::write(&p, SMALL).unwrap();
-    p
-}
-
 fn gamenav(args: &[&str]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_gamenav"))
         .args(args)
@@ -84,7 +50,7 @@ fn eval(world: &Path, out: &Path, extra: &[&str]) {
 #[test]
 fn instance_is_identical_across_methods_and_differs_between_instances() {
     let dir = tempfile::tempdir().unwrap();
-    let world = gamenav::world::load(&small_world(dir.path())).unwrap();
+    let world = gamenav::world::load(&common::small_world(dir.path())).unwrap();
     let a = world.instance(4).unwrap();
     let b = world.instance(4).unwrap();
     assert_eq!(a.team.start, b.team.start);
@@ -120,7 +86,7 @@ fn instance_is_identical_across_methods_and_differs_between_instances() {
 #[test]
 fn rows_are_the_same_alone_and_in_eval_for_any_jobs() {
     let dir = tempfile::tempdir().unwrap();
-    let w = small_world(dir.path());
+    let w = common::small_world(dir.path());
     let one = dir.path().join("one");
     let two = dir.path().join("two");
     eval(&w, &one, &["--jobs", "1"]);
@@ -164,24 +130,10 @@ fn rows_are_the_same_alone_and_in_eval_for_any_jobs() {
     }
 }
 
-fn files(dir: &Path) -> Vec<PathBuf> {
-    let mut v = vec![];
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            v.extend(files(&p));
-        } else {
-            v.push(p);
-        }
-    }
-    v.sort();
-    v
-}
-
 #[test]
 fn merged_shards_equal_the_unsharded_evaluation_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
-    let w = small_world(dir.path());
+    let w = common::small_world(dir.path());
     let whole = dir.path().join("whole");
     eval(&w, &whole, &[]);
     let s1 = dir.path().join("s1");
@@ -208,28 +160,8 @@ fn merged_shards_equal_the_unsharded_evaluation_byte_for_byte() {
         "--out",
         merged.to_str().unwrap(),
     ]);
-    let a = files(&whole);
-    let b = files(&merged);
-    let rel = |v: &[PathBuf], root: &Path| -> Vec<PathBuf> {
-        v.iter()
-            .map(|p| p.strip_prefix(root).unwrap().to_owned())
-            .collect()
-    };
-    assert_eq!(rel(&a, &whole), rel(&b, &merged));
-    assert!(a.iter().any(|p| p.ends_with("figures/small.png")));
-    for (x, y) in a.iter().zip(&b) {
-        if x.extension().is_some_and(|e| e == "rrd") {
-            // Rerun gives every row a fresh id: the curves agree, the bytes cannot.
-            assert!(std::fs::metadata(y).unwrap().len() > 0);
-            continue;
-        }
-        assert_eq!(
-            std::fs::read(x).unwrap(),
-            std::fs::read(y).unwrap(),
-            "{} differs",
-            x.display()
-        );
-    }
+    assert!(common::files_under(&whole).contains(&PathBuf::from("figures/small.png")));
+    common::assert_same_files(&whole, &merged);
 }
 
 /// Reads runs.csv into maps of column name to value.
@@ -255,7 +187,7 @@ fn read_runs(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
 fn contacts_csv_lists_every_counted_contact() {
     let dir = tempfile::tempdir().unwrap();
     let w = dir.path().join("colliding.ron");
-    let text = SMALL
+    let text = common::SMALL_WORLD
         .replace("tau: 0.6", "tau: 0.3")
         .replace("max_steps: 120)", "max_steps: 120, allow_collisions: true)")
         .replace("Square(center: (6.0, 3.0)", "Square(center: (5.0, 0.0)");
@@ -315,7 +247,7 @@ fn contacts_csv_lists_every_counted_contact() {
 #[test]
 fn record_failures_writes_one_recording_per_failed_run() {
     let dir = tempfile::tempdir().unwrap();
-    let w = small_world(dir.path());
+    let w = common::small_world(dir.path());
     let out = dir.path().join("e");
     eval(&w, &out, &["--record-failures"]);
     let rows = read_runs(&out.join("runs.csv"));
@@ -380,7 +312,7 @@ fn record_failures_writes_one_recording_per_failed_run() {
 #[test]
 fn summary_agrees_with_a_recomputation_from_runs_csv() {
     let dir = tempfile::tempdir().unwrap();
-    let w = small_world(dir.path());
+    let w = common::small_world(dir.path());
     let out = dir.path().join("e");
     eval(&w, &out, &[]);
     let rows = read_runs(&out.join("runs.csv"));
@@ -556,7 +488,7 @@ fn sensor_noise_is_reproducible_and_scales_with_distance() {
 #[test]
 fn paper_flag_runs_the_papers_configurations_without_orca() {
     let dir = tempfile::tempdir().unwrap();
-    let world = small_world(dir.path());
+    let world = common::small_world(dir.path());
     let out = dir.path().join("paper");
     let w = world.to_str().unwrap();
     gamenav(&[

@@ -4,43 +4,13 @@
 //! evaluation (failure recordings too) and refuses another evaluation's directory; `merge`
 //! refuses edited or foreign rows with exit code 2, naming the file and line.
 
+mod common;
+
 use std::path::{Path, PathBuf};
+
+use common::{assert_same_files, files_under, journal_runs, small_world};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// A small world with randomised instances; about a tenth of a second per run.
-const SMALL: &str = r#"
-World(
-    name: "small",
-    seed: 5,
-    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 120),
-    team: (
-        start: Grid(count: 5, columns: 3, spacing: 1.5, center: (0.0, 0.0)),
-        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
-    ),
-    goal: Fixed((9.0, 0.0)),
-    reach_threshold: 1.0,
-    obstacles: [
-        Point(center: (4.0, 0.5), radius: 0.15),
-        Point(center: (5.5, -1.0), radius: 0.15),
-        Square(center: (6.0, 3.0), side: 1.5),
-    ],
-    controller: (
-        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
-        sensing_distance: 3.5,
-    ),
-    randomize: (
-        start_offset: (1.0, 1.0), start_rotation_deg: 20.0, robot_jitter: 0.2,
-        obstacle_offset: (0.5, 0.5), obstacle_rotation_deg: 10.0, goal_offset: (1.0, 1.0),
-    ),
-)
-"#;
-
-fn small_world(dir: &Path) -> PathBuf {
-    let p = dir.join("small.ron");
-    std::fs::write(&p, SMALL).unwrap();
-    p
-}
 
 /// The evaluation of these tests: `runs` instances of three methods on the small world.
 fn eval_args(world: &Path, out: &Path, runs: u32, extra: &[&str]) -> Vec<String> {
@@ -99,26 +69,6 @@ fn spawn(args: &[String]) -> Child {
         .expect("gamenav starts")
 }
 
-/// Finished runs in the journal: its records, counted by the frame lengths (the format of
-/// `src/eval/journal.rs`: a magic line, then frames of length, CRC-32 and payload; the
-/// first frame is the header).
-fn journal_runs(dir: &Path) -> usize {
-    let Ok(b) = std::fs::read(dir.join("journal.bin")) else {
-        return 0;
-    };
-    let mut at = b"gamenav-journal 1\n".len();
-    let mut frames = 0usize;
-    while let Some(head) = b.get(at..at + 8) {
-        let len = u32::from_le_bytes(head[..4].try_into().unwrap()) as usize;
-        if at + 8 + len > b.len() {
-            break;
-        }
-        at += 8 + len;
-        frames += 1;
-    }
-    frames.saturating_sub(1)
-}
-
 /// Waits until the evaluation in `dir` has finished at least `runs` runs.
 fn wait_for_runs(child: &mut Child, dir: &Path, runs: usize) {
     let start = Instant::now();
@@ -155,44 +105,6 @@ fn finish(child: Child) -> (Ran, Duration) {
     )
 }
 
-fn files(dir: &Path) -> Vec<PathBuf> {
-    let mut v = vec![];
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            v.extend(files(&p));
-        } else {
-            v.push(p);
-        }
-    }
-    v.sort();
-    v
-}
-
-/// The two directories hold the same files with the same bytes, but the Rerun recordings
-/// (whose row ids are fresh on every write).
-fn assert_same_files(a: &Path, b: &Path) {
-    let rel = |root: &Path| -> Vec<PathBuf> {
-        files(root)
-            .iter()
-            .map(|p| p.strip_prefix(root).unwrap().to_owned())
-            .collect()
-    };
-    assert_eq!(rel(a), rel(b), "the directories hold different files");
-    for p in rel(a) {
-        let (x, y) = (a.join(&p), b.join(&p));
-        if p.extension().is_some_and(|e| e == "rrd") {
-            assert!(std::fs::metadata(&y).unwrap().len() > 0);
-            continue;
-        }
-        assert!(
-            std::fs::read(&x).unwrap() == std::fs::read(&y).unwrap(),
-            "{} differs",
-            p.display()
-        );
-    }
-}
-
 fn rows(path: &Path) -> usize {
     std::fs::read_to_string(path).unwrap().lines().count() - 1
 }
@@ -219,7 +131,7 @@ fn sigint_and_sigterm_stop_within_5_s_and_resume_gives_the_uninterrupted_files()
         !whole.join("journal.bin").exists(),
         "a complete evaluation keeps no journal"
     );
-    let failures = files(&whole.join("failures")).len();
+    let failures = files_under(&whole.join("failures")).len();
     assert!(failures > 0, "the small world has failed runs to record");
     for sig in ["-INT", "-TERM"] {
         let out = dir.path().join(format!("cut{sig}"));
@@ -360,7 +272,11 @@ fn resume_refuses_a_directory_of_another_evaluation() {
     refused(9, &[], "its plan differs");
     refused(8, &["--shard", "1/2"], "not shard 1/2");
     // The world file changed since.
-    std::fs::write(&w, SMALL.replace("max_speed: 1.0", "max_speed: 1.1")).unwrap();
+    std::fs::write(
+        &w,
+        common::SMALL_WORLD.replace("max_speed: 1.0", "max_speed: 1.1"),
+    )
+    .unwrap();
     refused(8, &[], "a world file changed");
 }
 

@@ -2,7 +2,8 @@
 //! round trip; a set field changes the run, its recording re-runs it exactly, and a bad
 //! path or value exits 2 naming both.
 
-use std::path::Path;
+mod common;
+
 use std::process::Command;
 
 fn gamenav(args: &[&str]) -> (Option<i32>, String, String) {
@@ -29,13 +30,8 @@ fn hash(stdout: &str) -> String {
 
 #[test]
 fn every_world_reads_back_unchanged_through_a_setting() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
     let mut seen = 0;
-    for e in std::fs::read_dir(&dir).unwrap() {
-        let path = e.unwrap().path();
-        if path.extension().is_none_or(|x| x != "ron") {
-            continue;
-        }
+    for path in common::world_files() {
         let text = std::fs::read_to_string(&path).unwrap();
         let before = gamenav::world::parse(&text, &path).unwrap();
         let tau = before.game.tau;

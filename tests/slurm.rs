@@ -6,7 +6,11 @@
 //! runs written (exit 130, state FAILED); task 1 resubmitted, resuming; `merge` as a job
 //! depending on it; the merged files byte-identical to an unsharded evaluation's.
 
+mod common;
+
 use std::path::{Path, PathBuf};
+
+use common::journal_runs;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -42,32 +46,10 @@ World(
 /// time-limit check, up to 30 s after the limit is cut.
 const SHARD_SECONDS: f64 = 40.0;
 
-/// Finished runs in an evaluation's journal (its format: `src/eval/journal.rs`).
-fn journal_runs(dir: &Path) -> usize {
-    let Ok(b) = std::fs::read(dir.join("journal.bin")) else {
-        return 0;
-    };
-    let mut at = b"gamenav-journal 1\n".len();
-    let mut frames = 0usize;
-    while let Some(head) = b.get(at..at + 8) {
-        let len = u32::from_le_bytes(head[..4].try_into().unwrap()) as usize;
-        if at + 8 + len > b.len() {
-            break;
-        }
-        at += 8 + len;
-        frames += 1;
-    }
-    frames.saturating_sub(1)
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
 /// The job script from the README's "Run on a Slurm cluster": the code block that starts
 /// with `#!/bin/bash` and names the job `gamenav-eval`.
 fn readme_job_script() -> String {
-    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(common::root().join("README.md")).unwrap();
     let at = readme
         .find("```sh\n#!/bin/bash\n#SBATCH --job-name=gamenav-eval")
         .expect("the README holds the job-array script");
@@ -92,7 +74,7 @@ impl Cluster {
         );
         let dir = tempfile::tempdir().unwrap();
         let out = Command::new("bash")
-            .arg(repo().join(".ci/slurm.sh"))
+            .arg(common::root().join(".ci/slurm.sh"))
             .arg("start")
             .arg(dir.path())
             .output()
@@ -157,29 +139,11 @@ impl Cluster {
 impl Drop for Cluster {
     fn drop(&mut self) {
         let _ = Command::new("bash")
-            .arg(repo().join(".ci/slurm.sh"))
+            .arg(common::root().join(".ci/slurm.sh"))
             .arg("stop")
             .arg(self.dir.path())
             .status();
     }
-}
-
-/// Every file under `root`, relative to it.
-fn files(root: &Path) -> Vec<PathBuf> {
-    fn walk(dir: &Path, root: &Path, v: &mut Vec<PathBuf>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(&p, root, v);
-            } else {
-                v.push(p.strip_prefix(root).unwrap().to_owned());
-            }
-        }
-    }
-    let mut v = vec![];
-    walk(root, root, &mut v);
-    v.sort();
-    v
 }
 
 #[test]
@@ -322,18 +286,7 @@ fn the_readme_job_array_survives_a_time_limit_and_merges_into_the_unsharded_file
         "merge"
     );
     // The merged files are the unsharded evaluation's, byte for byte (but curves.rrd).
-    let (a, b) = (w.join("whole"), w.join("merged"));
-    assert_eq!(files(&a), files(&b));
-    for f in files(&a) {
-        if f.extension().is_some_and(|e| e == "rrd") {
-            continue;
-        }
-        assert!(
-            std::fs::read(a.join(&f)).unwrap() == std::fs::read(b.join(&f)).unwrap(),
-            "{} differs",
-            f.display()
-        );
-    }
+    common::assert_same_files(&w.join("whole"), &w.join("merged"));
     eprintln!(
         "slurm test: {:.0} s (cluster start to merged files)",
         started.elapsed().as_secs_f64()

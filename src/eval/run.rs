@@ -313,12 +313,18 @@ fn start(out: &Path, identity: &journal::Identity, resume: bool) -> anyhow::Resu
 /// from its journal and ends with the files an uninterrupted one writes. When `opts.stop`
 /// stops it, the files describe the finished runs, marked partial.
 pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
-    let worlds = load_worlds(&opts.plan)?;
+    // Each world file read once: the world, its recordings' copy and the journal's hash all
+    // come from the same text.
     let texts: Vec<String> = opts
         .plan
         .worlds
         .iter()
         .map(|p| world::read_text(p).map_err(anyhow::Error::from))
+        .collect::<anyhow::Result<_>>()?;
+    let worlds: Vec<World> = texts
+        .iter()
+        .zip(&opts.plan.worlds)
+        .map(|(t, p)| world::parse(t, p).map_err(anyhow::Error::from))
         .collect::<anyhow::Result<_>>()?;
     let names: Vec<String> = worlds.iter().map(|w| w.name.clone()).collect();
     let all_keys = opts.plan.keys();

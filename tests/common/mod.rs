@@ -259,3 +259,98 @@ pub fn record_world(
     finish(b, steps, observers)?;
     Ok(summary)
 }
+
+/// A small, quick world with randomised instances.
+pub const SMALL_WORLD: &str = r#"
+World(
+    name: "small",
+    seed: 5,
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 120),
+    team: (
+        start: Grid(count: 5, columns: 3, spacing: 1.5, center: (0.0, 0.0)),
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: Fixed((9.0, 0.0)),
+    reach_threshold: 1.0,
+    obstacles: [
+        Point(center: (4.0, 0.5), radius: 0.15),
+        Point(center: (5.5, -1.0), radius: 0.15),
+        Square(center: (6.0, 3.0), side: 1.5),
+    ],
+    controller: (
+        alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+        sensing_distance: 3.5,
+    ),
+    randomize: (
+        start_offset: (1.0, 1.0), start_rotation_deg: 20.0, robot_jitter: 0.2,
+        obstacle_offset: (0.5, 0.5), obstacle_rotation_deg: 10.0, goal_offset: (1.0, 1.0),
+    ),
+)
+"#;
+
+/// [`SMALL_WORLD`] written as `small.ron` into `dir`.
+pub fn small_world(dir: &Path) -> PathBuf {
+    let p = dir.join("small.ron");
+    std::fs::write(&p, SMALL_WORLD).unwrap();
+    p
+}
+
+/// Every file under `root`, relative to it, sorted.
+pub fn files_under(root: &Path) -> Vec<PathBuf> {
+    fn walk(dir: &Path, root: &Path, v: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, root, v);
+            } else {
+                v.push(p.strip_prefix(root).unwrap().to_owned());
+            }
+        }
+    }
+    let mut v = vec![];
+    walk(root, root, &mut v);
+    v.sort();
+    v
+}
+
+/// The two evaluation directories hold the same files with the same bytes, but the Rerun
+/// recordings (whose row ids are fresh on every write), which must not be empty.
+pub fn assert_same_files(a: &Path, b: &Path) {
+    let files = files_under(a);
+    assert_eq!(
+        files,
+        files_under(b),
+        "the directories hold different files"
+    );
+    for p in files {
+        if p.extension().is_some_and(|e| e == "rrd") {
+            assert!(std::fs::metadata(b.join(&p)).unwrap().len() > 0);
+            continue;
+        }
+        assert!(
+            std::fs::read(a.join(&p)).unwrap() == std::fs::read(b.join(&p)).unwrap(),
+            "{} differs",
+            p.display()
+        );
+    }
+}
+
+/// Finished runs in an evaluation's journal, counted by its frames (the format of
+/// `src/eval/journal.rs`: a magic line, then frames of length, CRC-32 and payload; the
+/// first frame is the header).
+pub fn journal_runs(dir: &Path) -> usize {
+    let Ok(b) = std::fs::read(dir.join("journal.bin")) else {
+        return 0;
+    };
+    let mut at = b"gamenav-journal 1\n".len();
+    let mut frames = 0usize;
+    while let Some(head) = b.get(at..at + 8) {
+        let len = u32::from_le_bytes(head[..4].try_into().unwrap()) as usize;
+        if at + 8 + len > b.len() {
+            break;
+        }
+        at += 8 + len;
+        frames += 1;
+    }
+    frames.saturating_sub(1)
+}
