@@ -145,16 +145,16 @@ fn main() -> anyhow::Result<()> {
     println!("{summary}\nrecording        {}\n", rrd.display());
 
     // 2. Evaluated beside the game on the paper worlds' same paired instances.
-    let plan = Plan {
-        worlds: eval::PAPER_WORLDS.iter().map(|w| root.join(w)).collect(),
-        configs: vec![
+    let plan = Plan::new(
+        eval::PAPER_WORLDS.iter().map(|w| root.join(w)).collect(),
+        vec![
             Config::method(Method::Game, 0.0),
             Config::custom("potential-field", 0.0, |w| {
                 Box::new(PotentialField::for_world(w))
             })?,
         ],
         runs,
-    };
+    );
     // As many jobs as cores, unsharded, no failure recordings.
     let opts = eval::Options::new(plan, out.join("eval"));
     let s = eval::evaluate(&opts)?;

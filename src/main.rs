@@ -173,6 +173,12 @@ enum Command {
         /// refused when DIR holds another evaluation. In a fresh DIR it starts one.
         #[arg(long)]
         resume: bool,
+        /// Sweep a numeric world-file field over VALUES, a list (`controller.tau=0.6,0.7`)
+        /// or an inclusive range START:STOP:STEP (`controller.tau=0.6:0.8:0.05`).
+        /// Repeatable: the evaluation runs every combination of the values with every
+        /// configuration, on the same instances; runs.csv gets a column per PATH.
+        #[arg(long = "set", value_name = "PATH=VALUES")]
+        set: Vec<world::set::Setting>,
     },
     /// Combine the output directories of `eval --shard` runs into the files an unsharded
     /// evaluation writes.
@@ -324,6 +330,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             shard,
             record_failures,
             resume,
+            set,
         } => {
             let worlds = if worlds.is_empty() {
                 eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
@@ -374,6 +381,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let opts = eval::Options {
                 plan: Plan {
                     worlds,
+                    settings: set,
                     configs,
                     runs,
                 },

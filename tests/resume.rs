@@ -403,3 +403,52 @@ fn merge_refuses_an_interrupted_shard() {
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("an interrupted shard"), "{}", r.stderr);
 }
+
+#[test]
+fn an_interrupted_sweep_resumes_to_the_uninterrupted_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = small_world(dir.path());
+    let sweep = [
+        "--set",
+        "controller.tau=0.6,0.7",
+        "--set",
+        "controller.alpha=0.1,0.12",
+    ];
+    let whole = dir.path().join("whole");
+    ok(&eval_args(&w, &whole, 3, &sweep));
+    let out = dir.path().join("cut");
+    let args = eval_args(&w, &out, 3, &sweep);
+    let mut child = spawn(&args);
+    wait_for_runs(&mut child, &out, 4);
+    signal(&child, "-INT");
+    let (ran, _) = finish(child);
+    assert_eq!(ran.code, Some(130), "{}", ran.stderr);
+    let (k, n) = finished_of(&ran.stdout);
+    assert_eq!(n, 4 * 3 * 3, "4 variants x 3 methods x 3 instances");
+    assert!(k >= 4 && k < n, "{k} of {n}");
+    // The partial runs.csv carries the setting columns too.
+    let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert!(
+        runs.starts_with("world,instance,method,noise,controller.tau,controller.alpha,reached,"),
+        "{runs}"
+    );
+    assert_eq!(rows(&out.join("runs.csv")), k);
+    // Another sweep is another evaluation: refused.
+    let mut other = eval_args(&w, &out, 3, &["--set", "controller.tau=0.6,0.75"]);
+    other.extend([
+        "--set".into(),
+        "controller.alpha=0.1,0.12".into(),
+        "--resume".into(),
+    ]);
+    let refused = gamenav(&other);
+    assert_eq!(refused.code, Some(2), "{}", refused.stderr);
+    assert!(
+        refused.stderr.contains("another evaluation"),
+        "{}",
+        refused.stderr
+    );
+    let mut resume = args.clone();
+    resume.push("--resume".into());
+    ok(&resume);
+    assert_same_files(&whole, &out);
+}

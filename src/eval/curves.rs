@@ -57,5 +57,6 @@ impl Sums {
     }
 }
 
-/// Curve sums per (world, config): one `[Sums; 4]` per step.
-pub type Curves = BTreeMap<(usize, usize), Vec<[Sums; 4]>>;
+/// Curve sums per (world, variant, config) (indices into the plan's worlds,
+/// [`super::Plan::variants`] and configs): one `[Sums; 4]` per step.
+pub type Curves = BTreeMap<(usize, usize, usize), Vec<[Sums; 4]>>;

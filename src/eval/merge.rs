@@ -59,18 +59,36 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         .map(str::to_owned)
         .collect();
     let keys = plan.keys();
-    let per_world = plan.configs.len() * plan.runs as usize;
-    // The index of a run in the plan's run list (world-major, then configuration, then
-    // instance).
-    let index_of = |world: &str, method: &str, noise: f64, instance: u64| -> Option<usize> {
-        let w = names.iter().position(|n| n == world)?;
-        let c = plan.config_index(method, noise)?;
-        (instance < plan.runs).then(|| w * per_world + c * plan.runs as usize + instance as usize)
+    let paths = plan.setting_paths();
+    let variants = plan.variants();
+    // The index of a run in the plan's run list.
+    let index_of =
+        |world: &str, settings: &[f64], method: &str, noise: f64, instance: u64| -> Option<usize> {
+            let w = names.iter().position(|n| n == world)?;
+            let v = plan.variant_index(settings)?;
+            let c = plan.config_index(method, noise)?;
+            (instance < plan.runs).then(|| {
+                plan.index(RunKey {
+                    world: w,
+                    variant: v,
+                    config: c,
+                    instance,
+                })
+            })
+        };
+    // A variant's values, for messages.
+    let values = |settings: &[f64]| -> String {
+        paths
+            .iter()
+            .zip(settings)
+            .map(|(p, x)| format!(", {p} {}", fmt_num(*x)))
+            .collect()
     };
     let mut records: Vec<Option<RunRecord>> = vec![None; keys.len()];
     let mut contacts: Vec<Vec<ContactRow>> = vec![Vec::new(); keys.len()];
     let mut curves = Curves::new();
-    // The world parameters the outputs need, from the world files (as an evaluation does).
+    // The world parameters the outputs need, from the world files (as an evaluation does),
+    // per world variant.
     let worlds = load_worlds(&plan)?;
     let outside = |path: &Path, line: u64, what: String| {
         BadInput(format!(
@@ -81,26 +99,29 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
     let mut from = vec![PathBuf::new(); keys.len()];
     for d in dirs {
         let path = d.join("runs.csv");
-        for (line, rec) in rows::read::<RunRecord>(&path, table::HEADER)? {
-            let i =
-                index_of(&rec.world, &rec.method, rec.noise, rec.instance).ok_or_else(|| {
+        for (line, rec, set) in rows::read_with::<RunRecord>(&path, table::HEADER, &paths)? {
+            let i = index_of(&rec.world, &set, &rec.method, rec.noise, rec.instance).ok_or_else(
+                || {
                     outside(
                         &path,
                         line,
                         format!(
-                            "world {:?}, method {:?}, noise {}, instance {}",
+                            "world {:?}{}, method {:?}, noise {}, instance {}",
                             rec.world,
+                            values(&set),
                             rec.method,
                             fmt_num(rec.noise),
                             rec.instance
                         ),
                     )
-                })?;
+                },
+            )?;
             if records[i].is_some() {
                 return Err(BadInput(format!(
-                    "{}:{line}: run {} {} instance {} is also in {}",
+                    "{}:{line}: run {}{} {} instance {} is also in {}",
                     path.display(),
                     rec.world,
+                    values(&set),
                     plan.configs[keys[i].config].label(),
                     rec.instance,
                     from[i].display()
@@ -113,16 +134,17 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
     }
     for d in dirs {
         let path = d.join("contacts.csv");
-        for (line, row) in rows::read::<ContactRow>(&path, CONTACTS_HEADER)? {
-            let i = index_of(&row.world, &row.method, row.noise, row.instance)
+        for (line, row, set) in rows::read_with::<ContactRow>(&path, CONTACTS_HEADER, &paths)? {
+            let i = index_of(&row.world, &set, &row.method, row.noise, row.instance)
                 .filter(|&i| from[i].starts_with(d))
                 .ok_or_else(|| {
                     outside(
                         &path,
                         line,
                         format!(
-                            "the contact's run (world {:?}, method {:?}, noise {}, instance {}) of this shard",
+                            "the contact's run (world {:?}{}, method {:?}, noise {}, instance {}) of this shard",
                             row.world,
+                            values(&set),
                             row.method,
                             fmt_num(row.noise),
                             row.instance
@@ -132,7 +154,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
             contacts[i].push(row);
         }
         let path = d.join("curve_sums.csv");
-        for (line, row) in rows::read::<CurveSumRow>(&path, CURVE_SUMS_HEADER)? {
+        for (line, row, set) in rows::read_with::<CurveSumRow>(&path, CURVE_SUMS_HEADER, &paths)? {
             let at = |what: String| BadInput(format!("{}:{line}: {what}", path.display()));
             let w = names
                 .iter()
@@ -145,16 +167,22 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
                     fmt_num(row.noise)
                 ))
             })?;
+            let v = plan.variant_index(&set).ok_or_else(|| {
+                at(format!(
+                    "the settings{} are not a variant in plan.txt",
+                    values(&set)
+                ))
+            })?;
             let k = CURVE_METRICS
                 .iter()
                 .position(|m| *m == row.metric)
                 .ok_or_else(|| at(format!("unknown metric {:?}", row.metric)))?;
-            let max = worlds[w].max_steps as usize;
+            let max = worlds[w * variants.len() + v].max_steps as usize;
             if row.step as usize > max {
                 return Err(at(format!("step {} beyond the world's limit {max}", row.step)).into());
             }
             let curve = curves
-                .entry((w, c))
+                .entry((w, v, c))
                 .or_insert_with(|| vec![[Sums::default(); 4]; max + 1]);
             curve[row.step as usize][k].merge(&Sums {
                 n: row.n,
@@ -172,14 +200,20 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         .into());
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let results = Results {
+    let texts = plan
+        .worlds
+        .iter()
+        .map(|p| Ok((crate::world::read_text(p)?, p.clone())))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut results = Results::new(
         plan,
         names,
-        max_steps: worlds.iter().map(|w| w.max_steps).collect(),
-        ideal: worlds.iter().map(|w| w.game.ideal_distance).collect(),
-        records,
-        contacts,
-        curves,
-    };
+        worlds.iter().map(|w| w.max_steps).collect(),
+        worlds.iter().map(|w| w.game.ideal_distance).collect(),
+    );
+    results.file_variant = super::outputs::file_variants(&results.plan, &texts);
+    results.records = records;
+    results.contacts = contacts;
+    results.curves = curves;
     write_outputs(out, &results, None, &[], None)
 }

@@ -10,22 +10,68 @@ use super::*;
 /// What an evaluation (or a merge) holds before it is written.
 pub(super) struct Results {
     pub plan: Plan,
+    /// The plan's variants ([`Plan::variants`]).
+    pub variants: Vec<Vec<f64>>,
     pub names: Vec<String>,
+    /// Step limit and R of each world variant, world-major (`[w * variants + v]`).
     pub max_steps: Vec<u64>,
     pub ideal: Vec<f64>,
     pub records: Vec<Option<RunRecord>>,
     /// Each run's `contacts.csv` rows, in run-list order.
     pub contacts: Vec<Vec<ContactRow>>,
     pub curves: Curves,
+    /// Per world, the variant whose values are the world file's own (its defaults: the
+    /// paper's parameters in the paper worlds), if the sweep has it.
+    pub file_variant: Vec<Option<usize>>,
+}
+
+/// Per world file text, the variant of `plan` whose values are the file's own, if any.
+pub(super) fn file_variants(
+    plan: &Plan,
+    texts: &[(String, std::path::PathBuf)],
+) -> Vec<Option<usize>> {
+    texts
+        .iter()
+        .map(|(text, path)| {
+            let own: Option<Vec<f64>> = plan
+                .settings
+                .iter()
+                .map(|s| crate::world::set::value_in(text, path, &s.path))
+                .collect();
+            own.and_then(|v| plan.variant_index(&v))
+        })
+        .collect()
 }
 
 impl Results {
+    /// Empty results of `plan`; `max_steps` and `ideal` per world variant, world-major.
+    pub fn new(plan: Plan, names: Vec<String>, max_steps: Vec<u64>, ideal: Vec<f64>) -> Self {
+        let variants = plan.variants();
+        let runs = plan.keys().len();
+        Self {
+            file_variant: vec![None; plan.worlds.len()],
+            plan,
+            variants,
+            names,
+            max_steps,
+            ideal,
+            records: vec![None; runs],
+            contacts: vec![Vec::new(); runs],
+            curves: Curves::new(),
+        }
+    }
+
+    /// Index of a world variant in `max_steps` and `ideal`.
+    pub fn scenario(&self, world: usize, variant: usize) -> usize {
+        world * self.variants.len() + variant
+    }
+
     /// Adds a finished run, `index` in the plan's run list.
     pub fn add(&mut self, key: RunKey, index: usize, run: RunOutput) {
-        let max = self.max_steps[key.world] as usize;
+        let max = self.max_steps[self.scenario(key.world, key.variant)] as usize;
         let curve = self
             .curves
-            .entry((key.world, key.config))
+            .entry((key.world, key.variant, key.config))
             .or_insert_with(|| vec![[Sums::default(); 4]; max + 1]);
         add_series(curve, &run.series);
         self.records[index] = Some(run.record);
@@ -96,34 +142,43 @@ pub(super) fn write_outputs(
             let _ = std::fs::remove_file(&shard_file);
         }
     }
+    let paths = r.plan.setting_paths();
+    let keys = r.plan.keys();
     // runs.csv, in run-list order.
-    let mut runs = CsvText::new(table::HEADER);
-    for rec in r.records.iter().flatten() {
-        runs.row(rec)?;
+    let mut runs = CsvText::with_settings(table::HEADER, &paths);
+    for (rec, key) in r.records.iter().zip(&keys) {
+        if let Some(rec) = rec {
+            runs.row_with(rec, &r.variants[key.variant])?;
+        }
     }
     write_atomically(&out.join("runs.csv"), &runs.finish()?)?;
     // contacts.csv, in run-list order.
-    let mut contacts = CsvText::new(CONTACTS_HEADER);
-    for row in r.contacts.iter().flatten() {
-        contacts.row(row)?;
+    let mut contacts = CsvText::with_settings(CONTACTS_HEADER, &paths);
+    for (rows, key) in r.contacts.iter().zip(&keys) {
+        for row in rows {
+            contacts.row_with(row, &r.variants[key.variant])?;
+        }
     }
     write_atomically(&out.join("contacts.csv"), &contacts.finish()?)?;
     // Exact sums, for merging.
-    let mut sums = CsvText::new(CURVE_SUMS_HEADER);
-    for ((w, c), curve) in &r.curves {
+    let mut sums = CsvText::with_settings(CURVE_SUMS_HEADER, &paths);
+    for ((w, v, c), curve) in &r.curves {
         let cfg = &r.plan.configs[*c];
         for (step, row) in curve.iter().enumerate() {
             for (k, s) in row.iter().enumerate() {
-                sums.row(&CurveSumRow {
-                    world: r.names[*w].clone(),
-                    method: cfg.method.clone(),
-                    noise: cfg.noise,
-                    step: step as u64,
-                    metric: CURVE_METRICS[k].to_owned(),
-                    n: s.n,
-                    sum: s.sum,
-                    sumsq: s.sumsq,
-                })?;
+                sums.row_with(
+                    &CurveSumRow {
+                        world: r.names[*w].clone(),
+                        method: cfg.method.clone(),
+                        noise: cfg.noise,
+                        step: step as u64,
+                        metric: CURVE_METRICS[k].to_owned(),
+                        n: s.n,
+                        sum: s.sum,
+                        sumsq: s.sumsq,
+                    },
+                    &r.variants[*v],
+                )?;
             }
         }
     }
@@ -138,17 +193,25 @@ pub(super) fn write_outputs(
         // A shard's curves and tables would be partial: `gamenav merge` writes them.
         return write_plan();
     }
-    // Mean and 95% CI per world, config and step.
-    let mut curves = String::from("world,method,noise,step,n");
+    // Mean and 95% CI per world, variant, config and step.
+    let mut curves = String::from("world,method,noise");
+    for p in &paths {
+        curves += &format!(",{p}");
+    }
+    curves += ",step,n";
     for m in CURVE_METRICS {
         curves += &format!(",{m}_mean,{m}_ci_low,{m}_ci_high");
     }
     curves.push('\n');
-    for ((w, c), curve) in &r.curves {
+    for ((w, v, c), curve) in &r.curves {
         let cfg = &r.plan.configs[*c];
+        let values: String = r.variants[*v]
+            .iter()
+            .map(|x| format!(",{}", fmt_num(*x)))
+            .collect();
         for (step, row) in curve.iter().enumerate() {
             curves += &format!(
-                "{},{},{},{},{}",
+                "{},{},{}{values},{},{}",
                 r.names[*w],
                 cfg.method,
                 fmt_num(cfg.noise),
@@ -169,13 +232,16 @@ pub(super) fn write_outputs(
     let series: Vec<crate::record::CurveSeries> =
         r.curves
             .iter()
-            .flat_map(|((w, c), curve)| {
+            .flat_map(|((w, v, c), curve)| {
                 let cfg = &r.plan.configs[*c];
-                let config = if cfg.noise > 0.0 {
+                let mut config = if cfg.noise > 0.0 {
                     format!("{}_noise{}", cfg.method, fmt_num(cfg.noise))
                 } else {
                     cfg.method.to_string()
                 };
+                for (s, x) in r.plan.settings.iter().zip(&r.variants[*v]) {
+                    config += &format!("_{}{}", s.path, fmt_num(*x));
+                }
                 CURVE_METRICS.iter().enumerate().map(move |(k, metric)| {
                     crate::record::CurveSeries {
                         world: r.names[*w].clone(),
@@ -188,14 +254,13 @@ pub(super) fn write_outputs(
                                 row[k].mean_ci().map(|(m, h)| (step as u64, m, h))
                             })
                             .collect(),
-                        color: *c,
+                        color: *v * r.plan.configs.len() + *c,
                     }
                 })
             })
             .collect();
     crate::record::write_curves(&out.join("curves.rrd"), &r.names, &CURVE_METRICS, &series)?;
-    let records: Vec<RunRecord> = r.records.iter().flatten().cloned().collect();
-    let mut md = table::summary_markdown(&r.plan, &r.names, &r.ideal, &records);
+    let mut md = table::summary_markdown(&r.plan, &r.names, &r.ideal, &r.records);
     if let Some(p) = &partial {
         // After the title line.
         let at = md.find("\n\n").map_or(0, |i| i + 2);
@@ -223,7 +288,12 @@ pub(super) fn write_outputs(
     let fig_dir = out.join("figures");
     std::fs::create_dir_all(&fig_dir)?;
     for (w, name) in r.names.iter().enumerate() {
-        figures::draw_world(&fig_dir, name, &r.plan.configs, &r.curves, w, r.ideal[w])?;
+        figures::draw_world(&fig_dir, name, &r.plan, &r.curves, w, &r.ideal)?;
+        if !r.plan.settings.is_empty() {
+            let rows = table::world_table(&r.plan, w, &r.records);
+            figures::draw_tradeoffs(&fig_dir, name, &r.plan, &rows, r.file_variant[w])?;
+            figures::draw_heatmaps(&fig_dir, name, &r.plan, &rows)?;
+        }
     }
     write_plan()
 }

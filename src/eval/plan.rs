@@ -7,6 +7,7 @@ use anyhow::bail;
 
 use crate::controller::Method;
 use crate::world::World;
+use crate::world::set::Setting;
 
 /// Makes the controller of one run of a world (a [`Method`], or a controller of the
 /// library's user: see `examples/custom_controller.rs`).
@@ -127,10 +128,14 @@ pub const PAPER_WORLDS: [&str; 3] = [
     "worlds/dynamic_goal.ron",
 ];
 
-/// What an evaluation runs.
+/// What an evaluation runs: every world, with every combination of the swept settings'
+/// values (a *variant* of the world), with every configuration, on instances `0..runs`.
 #[derive(Clone, Debug)]
 pub struct Plan {
     pub worlds: Vec<PathBuf>,
+    /// World-file fields swept (`eval --set PATH=VALUES`): the plan runs the product of their
+    /// values, the first setting outermost. Empty: each world as its file says.
+    pub settings: Vec<Setting>,
     pub configs: Vec<Config>,
     pub runs: u64,
 }
@@ -139,26 +144,112 @@ pub struct Plan {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RunKey {
     pub world: usize,
+    /// Index into [`Plan::variants`] (0 without settings).
+    pub variant: usize,
     pub config: usize,
     pub instance: u64,
 }
 
 impl Plan {
-    /// Every run, world-major, then configuration, then instance.
+    /// A plan of `worlds` without settings.
+    pub fn new(worlds: Vec<PathBuf>, configs: Vec<Config>, runs: u64) -> Self {
+        Self {
+            worlds,
+            settings: Vec::new(),
+            configs,
+            runs,
+        }
+    }
+
+    /// The values of the settings in each variant: the product of the settings' values,
+    /// the first setting outermost, the last varying fastest. One empty variant without
+    /// settings.
+    pub fn variants(&self) -> Vec<Vec<f64>> {
+        let mut variants = vec![Vec::new()];
+        for s in &self.settings {
+            variants = variants
+                .iter()
+                .flat_map(|v| {
+                    s.values.iter().map(move |&x| {
+                        let mut next = v.clone();
+                        next.push(x);
+                        next
+                    })
+                })
+                .collect();
+        }
+        variants
+    }
+
+    /// The (path, value) pairs of a variant's values, as [`crate::world::set::apply_to_text`]
+    /// takes them.
+    pub fn assignments(&self, values: &[f64]) -> Vec<(String, f64)> {
+        self.settings
+            .iter()
+            .zip(values)
+            .map(|(s, &v)| (s.path.clone(), v))
+            .collect()
+    }
+
+    /// The swept paths, in order.
+    pub fn setting_paths(&self) -> Vec<String> {
+        self.settings.iter().map(|s| s.path.clone()).collect()
+    }
+
+    /// A variant's values for labels: `tau=0.6 alpha=0.1` (each path's last name, or the
+    /// whole path where two settings share a last name); empty without settings.
+    pub fn variant_label(&self, values: &[f64]) -> String {
+        let last = |p: &str| p.rsplit('.').next().unwrap_or(p).to_owned();
+        let lasts: Vec<String> = self.settings.iter().map(|s| last(&s.path)).collect();
+        self.settings
+            .iter()
+            .zip(values)
+            .enumerate()
+            .map(|(k, (s, v))| {
+                let shared = lasts.iter().filter(|l| **l == lasts[k]).count() > 1;
+                let name = if shared {
+                    s.path.clone()
+                } else {
+                    lasts[k].clone()
+                };
+                format!("{name}={}", fmt_num(*v))
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// Every run, world-major, then variant, then configuration, then instance.
     pub fn keys(&self) -> Vec<RunKey> {
+        let variants = self.variants().len();
         let mut v = Vec::new();
         for world in 0..self.worlds.len() {
-            for config in 0..self.configs.len() {
-                for instance in 0..self.runs {
-                    v.push(RunKey {
-                        world,
-                        config,
-                        instance,
-                    });
+            for variant in 0..variants {
+                for config in 0..self.configs.len() {
+                    for instance in 0..self.runs {
+                        v.push(RunKey {
+                            world,
+                            variant,
+                            config,
+                            instance,
+                        });
+                    }
                 }
             }
         }
         v
+    }
+
+    /// The index in [`Self::keys`] of a run.
+    pub(crate) fn index(&self, key: RunKey) -> usize {
+        let variants = self.variants().len();
+        let runs = self.runs as usize;
+        ((key.world * variants + key.variant) * self.configs.len() + key.config) * runs
+            + key.instance as usize
+    }
+
+    /// The index of a variant by its values.
+    pub(crate) fn variant_index(&self, values: &[f64]) -> Option<usize> {
+        self.variants().iter().position(|v| v == values)
     }
 
     /// The plan as text: written as `plan.txt`, compared by `merge`.
@@ -166,6 +257,13 @@ impl Plan {
         let mut s = String::new();
         for (path, name) in self.worlds.iter().zip(names) {
             s += &format!("world {name} {}\n", path.display());
+        }
+        for set in &self.settings {
+            s += &format!("set {}", set.path);
+            for v in &set.values {
+                s += &format!(" {}", fmt_num(*v));
+            }
+            s.push('\n');
         }
         for c in &self.configs {
             s += &format!("config {} {}\n", c.method, fmt_num(c.noise));
@@ -193,15 +291,18 @@ impl Plan {
     }
 
     pub(crate) fn parse(text: &str) -> anyhow::Result<Plan> {
-        let mut plan = Plan {
-            worlds: vec![],
-            configs: vec![],
-            runs: 0,
-        };
+        let mut plan = Plan::new(vec![], vec![], 0);
         for line in text.lines() {
             let parts: Vec<&str> = line.split_whitespace().collect();
             match parts.as_slice() {
                 ["world", _name, path] => plan.worlds.push(PathBuf::from(path)),
+                ["set", path, values @ ..] if !values.is_empty() => plan.settings.push(Setting {
+                    path: (*path).to_owned(),
+                    values: values
+                        .iter()
+                        .map(|v| v.parse::<f64>())
+                        .collect::<Result<_, _>>()?,
+                }),
                 ["config", m, n] => plan.configs.push(Config {
                     method: (*m).to_owned(),
                     noise: n.parse()?,

@@ -87,32 +87,145 @@ pub const CURVE_SUMS_HEADER: &str = "world,method,noise,step,metric,n,sum,sumsq"
 
 /// Rows written as CSV under a header line, each ending with a newline.
 pub(crate) struct CsvText {
-    writer: csv::Writer<Vec<u8>>,
+    /// The file so far.
+    out: Vec<u8>,
+    /// Serialises one row at a time into `line` (then moved to `out`).
+    scratch: csv::Writer<Line>,
+    line: Line,
+    /// Where a sweep's setting columns go (after `noise`).
+    at: usize,
+}
+
+/// The buffer a [`CsvText`] serialises a row into.
+#[derive(Clone, Default)]
+struct Line(std::rc::Rc<std::cell::RefCell<Vec<u8>>>);
+
+impl std::io::Write for Line {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().extend_from_slice(buf);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// The column after `header`'s `noise` column, where a sweep's setting columns go.
+fn settings_at(header: &str) -> usize {
+    header
+        .split(',')
+        .position(|c| c == "noise")
+        .expect("every evaluation file has a noise column")
+        + 1
+}
+
+/// `header` with one column per swept path (`controller.tau`, ...) after its `noise`
+/// column; `header` itself without settings.
+pub(crate) fn header_with(header: &str, paths: &[String]) -> String {
+    let mut columns: Vec<&str> = header.split(',').collect();
+    let at = settings_at(header);
+    for (k, p) in paths.iter().enumerate() {
+        columns.insert(at + k, p);
+    }
+    columns.join(",")
 }
 
 impl CsvText {
-    /// A file that starts with `header`.
-    pub fn new(header: &str) -> Self {
-        let mut bytes = header.as_bytes().to_vec();
-        bytes.push(b'\n');
+    /// A file that starts with `header` and the setting columns of `paths` after its
+    /// `noise` column (see [`header_with`]; none without settings).
+    pub fn with_settings(header: &str, paths: &[String]) -> Self {
+        let mut out = header_with(header, paths).into_bytes();
+        out.push(b'\n');
+        let line = Line::default();
         Self {
-            writer: csv::WriterBuilder::new()
+            out,
+            // Flexible: a quoted row's fields are rewritten with the setting columns.
+            scratch: csv::WriterBuilder::new()
                 .has_headers(false)
+                .flexible(true)
                 .terminator(csv::Terminator::Any(b'\n'))
-                .from_writer(bytes),
+                .from_writer(line.clone()),
+            line,
+            at: settings_at(header),
         }
+    }
+
+    /// The row serialised, with its newline.
+    fn serialised(&mut self, row: &impl Serialize) -> anyhow::Result<Vec<u8>> {
+        self.scratch.serialize(row)?;
+        self.taken()
+    }
+
+    /// What the scratch writer holds, taken.
+    fn taken(&mut self) -> anyhow::Result<Vec<u8>> {
+        self.scratch.flush()?;
+        Ok(std::mem::take(&mut *self.line.0.borrow_mut()))
     }
 
     /// Appends one row.
     pub fn row(&mut self, row: &impl Serialize) -> anyhow::Result<()> {
-        Ok(self.writer.serialize(row)?)
+        let line = self.serialised(row)?;
+        self.out.extend_from_slice(&line);
+        Ok(())
+    }
+
+    /// Appends one row with its variant's values in the setting columns.
+    pub fn row_with(&mut self, row: &impl Serialize, settings: &[f64]) -> anyhow::Result<()> {
+        if settings.is_empty() {
+            return self.row(row);
+        }
+        let line = self.serialised(row)?;
+        // Where the setting columns go: after the `at`-th comma, found directly when no
+        // field before it is quoted (the fields before `noise` are names and numbers).
+        let mut commas = 0;
+        let mut cut = None;
+        for (i, &b) in line.iter().enumerate() {
+            if b == b'"' {
+                break;
+            }
+            if b == b',' {
+                commas += 1;
+                if commas == self.at {
+                    cut = Some(i);
+                    break;
+                }
+            }
+        }
+        match cut {
+            Some(i) => {
+                self.out.extend_from_slice(&line[..i]);
+                for v in settings {
+                    self.out.push(b',');
+                    self.out.extend_from_slice(fmt_num(*v).as_bytes());
+                }
+                self.out.extend_from_slice(&line[i..]);
+            }
+            None => {
+                // A quoted name: split the line as CSV.
+                let mut fields = csv::StringRecord::new();
+                csv::ReaderBuilder::new()
+                    .has_headers(false)
+                    .from_reader(line.as_slice())
+                    .read_record(&mut fields)?;
+                let values: Vec<String> = settings.iter().map(|v| fmt_num(*v)).collect();
+                let record: Vec<&str> = fields
+                    .iter()
+                    .take(self.at)
+                    .chain(values.iter().map(String::as_str))
+                    .chain(fields.iter().skip(self.at))
+                    .collect();
+                self.scratch.write_record(&record)?;
+                let line = self.taken()?;
+                self.out.extend_from_slice(&line);
+            }
+        }
+        Ok(())
     }
 
     /// The file's bytes.
     pub fn finish(self) -> anyhow::Result<Vec<u8>> {
-        self.writer
-            .into_inner()
-            .map_err(|e| anyhow::anyhow!("cannot write CSV: {}", e.error()))
+        Ok(self.out)
     }
 }
 
@@ -142,30 +255,51 @@ pub(crate) fn from_line<T: DeserializeOwned>(line: &str, header: &str) -> anyhow
     }
 }
 
-/// Every row of the CSV file at `path`, with its line number; the header must be `header`.
-pub(crate) fn read<T: DeserializeOwned>(
+/// Every row of the CSV file at `path`, with its line number and the values of the
+/// setting columns of `paths` (see [`header_with`]); the header must be `header` with those
+/// columns.
+pub(crate) fn read_with<T: DeserializeOwned>(
     path: &Path,
     header: &str,
-) -> Result<Vec<(u64, T)>, BadInput> {
+    paths: &[String],
+) -> Result<Vec<(u64, T, Vec<f64>)>, BadInput> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| BadInput(format!("cannot read {}: {e}", path.display())))?;
-    parse(path, &text, header)
+    parse_with(path, &text, header, paths)
 }
 
-/// [`read`] on the file's text.
+/// [`read_with`] on the file's text, without setting columns.
 fn parse<T: DeserializeOwned>(
     path: &Path,
     text: &str,
     header: &str,
 ) -> Result<Vec<(u64, T)>, BadInput> {
+    Ok(parse_with(path, text, header, &[])?
+        .into_iter()
+        .map(|(line, row, _)| (line, row))
+        .collect())
+}
+
+/// [`read_with`] on the file's text.
+fn parse_with<T: DeserializeOwned>(
+    path: &Path,
+    text: &str,
+    header: &str,
+    paths: &[String],
+) -> Result<Vec<(u64, T, Vec<f64>)>, BadInput> {
+    let at = settings_at(header);
+    let swept = paths.len();
+    let full = header_with(header, paths);
     let first = text.lines().next().unwrap_or("");
-    if first != header {
+    if first != full {
         return Err(BadInput(format!(
-            "{}:1: the header is not {header:?}",
+            "{}:1: the header is not {full:?}",
             path.display()
         )));
     }
-    let columns: Vec<&str> = header.split(',').collect();
+    let columns: Vec<&str> = full.split(',').collect();
+    // The file's column of the record type's field `k`.
+    let column = |k: usize| if k < at { k } else { k + swept };
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
@@ -187,12 +321,37 @@ fn parse<T: DeserializeOwned>(
             }
         }
         let line = record.position().map_or(line, |p| p.line());
-        match record.deserialize::<T>(None) {
-            Ok(row) => rows.push((line, row)),
+        let mut values = Vec::with_capacity(swept);
+        for (k, name) in columns.iter().enumerate().skip(at).take(swept) {
+            let v = record.get(k).unwrap_or("");
+            match v.parse::<f64>() {
+                Ok(x) if x.is_finite() => values.push(x),
+                _ => {
+                    return Err(BadInput(format!(
+                        "{}:{line}: column {} ({name}): {v:?}: not a finite number",
+                        path.display(),
+                        k + 1,
+                    )));
+                }
+            }
+        }
+        let trimmed: csv::StringRecord;
+        let fields = if swept == 0 {
+            &record
+        } else {
+            trimmed = record
+                .iter()
+                .take(at)
+                .chain(record.iter().skip(at + swept))
+                .collect();
+            &trimmed
+        };
+        match fields.deserialize::<T>(None) {
+            Ok(row) => rows.push((line, row, values)),
             Err(e) => {
                 let what = match e.kind() {
                     csv::ErrorKind::Deserialize { err, .. } => {
-                        let field = err.field().map(|k| k as usize);
+                        let field = err.field().map(|k| column(k as usize));
                         match field {
                             Some(k) => format!(
                                 "column {} ({}): {:?}: {}",
@@ -314,6 +473,52 @@ mod tests {
         assert_eq!(back.mean_cohesion, r.mean_cohesion);
         assert_eq!(back.final_distance_to_goal.to_bits(), (-0.0f64).to_bits());
         assert!(back.path_length_ratio.is_nan() && back.min_separation == f64::INFINITY);
+    }
+
+    #[test]
+    fn setting_columns_go_after_noise_and_read_back() {
+        let paths = vec!["controller.tau".to_owned(), "team.max_speed".to_owned()];
+        let mut quoted = contact();
+        quoted.world = "a \"b\", c".into();
+        let mut text = CsvText::with_settings(CONTACTS_HEADER, &paths);
+        text.row_with(&contact(), &[0.7, 1.0]).unwrap();
+        text.row_with(&quoted, &[0.65, 2.5]).unwrap();
+        let text = String::from_utf8(text.finish().unwrap()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "world,instance,method,noise,controller.tau,team.max_speed,step,kind,a,b,penetration,normal_speed"
+        );
+        assert_eq!(
+            lines[1],
+            "w,3,game,0.1,0.7,1,40,robot-obstacle,2,7,0.0000001,0.25"
+        );
+        assert!(
+            lines[2].starts_with("\"a \"\"b\"\", c\",3,game,0.1,0.65,2.5,40,"),
+            "{}",
+            lines[2]
+        );
+        let rows =
+            parse_with::<ContactRow>(Path::new("c.csv"), &text, CONTACTS_HEADER, &paths).unwrap();
+        assert_eq!(rows[0], (2, contact(), vec![0.7, 1.0]));
+        assert_eq!(rows[1], (3, quoted, vec![0.65, 2.5]));
+        // A bad setting value, and a bad field after the setting columns, are named by
+        // their column in the file.
+        let bad = text.replace("0.7,1,40", "0.7,x,40");
+        let e = parse_with::<ContactRow>(Path::new("c.csv"), &bad, CONTACTS_HEADER, &paths)
+            .unwrap_err();
+        assert_eq!(
+            e.0,
+            "c.csv:2: column 6 (team.max_speed): \"x\": not a finite number"
+        );
+        let bad = text.replace("0.7,1,40", "0.7,1,-40");
+        let e = parse_with::<ContactRow>(Path::new("c.csv"), &bad, CONTACTS_HEADER, &paths)
+            .unwrap_err();
+        assert!(e.0.starts_with("c.csv:2: column 7 (step): \"-40\""), "{e}");
+        // Without the setting columns the header is another file's.
+        let e =
+            parse_with::<ContactRow>(Path::new("c.csv"), &text, CONTACTS_HEADER, &[]).unwrap_err();
+        assert!(e.0.starts_with("c.csv:1: the header is not"), "{e}");
     }
 
     #[test]

@@ -219,11 +219,36 @@ pub fn failure_reasons(r: &RunRecord) -> Vec<&'static str> {
     why
 }
 
+/// Every world variant of `plan`, world-major (`[w * variants + v]`), read and validated.
 pub(super) fn load_worlds(plan: &Plan) -> anyhow::Result<Vec<World>> {
-    plan.worlds
-        .iter()
-        .map(|p| world::load(p).map_err(anyhow::Error::from))
-        .collect()
+    check_settings(plan)?;
+    let variants = plan.variants();
+    let mut worlds = Vec::new();
+    for p in &plan.worlds {
+        let text = world::read_text(p)?;
+        for v in &variants {
+            let text = world::set::apply_to_text(&text, p, &plan.assignments(v))?;
+            worlds.push(world::parse(&text, p)?);
+        }
+    }
+    Ok(worlds)
+}
+
+/// A plan's settings sweep distinct paths, each with at least one value.
+fn check_settings(plan: &Plan) -> anyhow::Result<()> {
+    for (k, s) in plan.settings.iter().enumerate() {
+        if s.values.is_empty() {
+            return Err(BadInput(format!("--set {}: no values", s.path)).into());
+        }
+        if plan.settings[..k].iter().any(|o| o.path == s.path) {
+            return Err(BadInput(format!(
+                "--set {}: set twice (give its values in one --set)",
+                s.path
+            ))
+            .into());
+        }
+    }
+    Ok(())
 }
 
 /// Where an evaluation starts: its journal open for appending, and the runs it already holds.
@@ -321,14 +346,26 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
         .iter()
         .map(|p| world::read_text(p).map_err(anyhow::Error::from))
         .collect::<anyhow::Result<_>>()?;
-    let worlds: Vec<World> = texts
-        .iter()
-        .zip(&opts.plan.worlds)
-        .map(|(t, p)| world::parse(t, p).map_err(anyhow::Error::from))
-        .collect::<anyhow::Result<_>>()?;
-    let names: Vec<String> = worlds.iter().map(|w| w.name.clone()).collect();
+    let plan = &opts.plan;
+    check_settings(plan)?;
+    // Every world variant, world-major: its text (the world file with the variant's
+    // settings applied, which a failure's recording carries) and its world. Every variant
+    // is validated here, before any run.
+    let variants = plan.variants();
+    let mut variant_texts: Vec<String> = Vec::with_capacity(texts.len() * variants.len());
+    let mut worlds: Vec<World> = Vec::with_capacity(texts.len() * variants.len());
+    for (t, p) in texts.iter().zip(&plan.worlds) {
+        for v in &variants {
+            let text = world::set::apply_to_text(t, p, &plan.assignments(v))?;
+            worlds.push(world::parse(&text, p)?);
+            variant_texts.push(text);
+        }
+    }
+    let scenario = |key: &RunKey| key.world * variants.len() + key.variant;
+    let names: Vec<String> = (0..texts.len())
+        .map(|w| worlds[w * variants.len()].name.clone())
+        .collect();
     let all_keys = opts.plan.keys();
-    let total_runs = all_keys.len();
     let keys: Vec<(usize, RunKey)> = all_keys
         .iter()
         .copied()
@@ -356,15 +393,20 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             interrupted: false,
         });
     };
-    let mut results = Results {
-        plan: opts.plan.clone(),
-        names: names.clone(),
-        max_steps: worlds.iter().map(|w| w.max_steps).collect(),
-        ideal: worlds.iter().map(|w| w.game.ideal_distance).collect(),
-        records: vec![None; total_runs],
-        contacts: vec![Vec::new(); total_runs],
-        curves: Curves::new(),
-    };
+    let mut results = Results::new(
+        opts.plan.clone(),
+        names.clone(),
+        worlds.iter().map(|w| w.max_steps).collect(),
+        worlds.iter().map(|w| w.game.ideal_distance).collect(),
+    );
+    results.file_variant = super::outputs::file_variants(
+        plan,
+        &texts
+            .iter()
+            .cloned()
+            .zip(plan.worlds.iter().cloned())
+            .collect::<Vec<_>>(),
+    );
     // The runs the journal holds, each checked against the plan.
     let in_shard: std::collections::HashSet<usize> = keys.iter().map(|(i, _)| *i).collect();
     let resumed = entries.len() as u64;
@@ -424,7 +466,7 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             if stopped() || first_error.lock().expect("error lock").is_some() {
                 return;
             }
-            let world = &worlds[key.world];
+            let world = &worlds[scenario(key)];
             let config = &opts.plan.configs[key.config];
             let outcome =
                 run_until(world, key.instance, config, opts.stop.as_ref()).and_then(|run| {
@@ -442,11 +484,13 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             if let Err(e) = outcome {
                 let mut slot = first_error.lock().expect("error lock");
                 if slot.is_none() {
+                    let settings = plan.variant_label(&variants[key.variant]);
                     *slot = Some(e.context(format!(
-                        "run {} instance {} {}",
+                        "run {} instance {} {}{}{settings}",
                         world.name,
                         key.instance,
-                        config.label()
+                        config.label(),
+                        if settings.is_empty() { "" } else { " " },
                     )));
                 }
             }
@@ -466,7 +510,14 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
         .count() as u64;
     let mut complete = finished == keys.len() as u64;
     let failures = if opts.record_failures && complete {
-        match record_failures(opts, &worlds, &texts, &keys, &results.records, &pool)? {
+        match record_failures(
+            opts,
+            &worlds,
+            &variant_texts,
+            &keys,
+            &results.records,
+            &pool,
+        )? {
             Some(f) => f,
             None => {
                 complete = false;
@@ -513,7 +564,8 @@ pub struct Summary {
     pub interrupted: bool,
 }
 
-/// Re-runs every failed run with a recording into `out/failures/` (in parallel); each
+/// Re-runs every failed run with a recording into `out/failures/` (in parallel; `worlds`
+/// and `texts` per world variant, world-major); each
 /// re-run must retrace its run (same step count), or the evaluation is in error. A
 /// recording already there (from an interrupted evaluation, resumed) is kept. `None` when
 /// `opts.stop` stopped it: the recordings in flight are removed.
@@ -536,14 +588,23 @@ fn record_failures(
         })
         .collect();
     use rayon::prelude::*;
+    let variants = opts.plan.variants();
     let recorded: Vec<Option<Failure>> = pool.install(|| {
         failed
             .par_iter()
             .map(|(key, record, why)| -> anyhow::Result<Option<Failure>> {
                 let config = &opts.plan.configs[key.config];
+                let s = key.world * variants.len() + key.variant;
+                let settings: String = opts
+                    .plan
+                    .settings
+                    .iter()
+                    .zip(&variants[key.variant])
+                    .map(|(set, x)| format!("_{}{}", set.path, fmt_num(*x)))
+                    .collect();
                 let name = format!(
-                    "{}_{}{}_{}.rrd",
-                    worlds[key.world].name,
+                    "{}_{}{}{settings}_{}.rrd",
+                    worlds[s].name,
                     config.method,
                     if config.noise > 0.0 {
                         format!("_noise{}", fmt_num(config.noise))
@@ -552,9 +613,14 @@ fn record_failures(
                     },
                     key.instance
                 );
+                let label = opts.plan.variant_label(&variants[key.variant]);
                 let failure = Failure {
-                    world: worlds[key.world].name.clone(),
-                    config: config.label(),
+                    world: worlds[s].name.clone(),
+                    config: if label.is_empty() {
+                        config.label()
+                    } else {
+                        format!("{} {label}", config.label())
+                    },
                     instance: key.instance,
                     reasons: why.clone(),
                     recording: Path::new("failures").join(&name),
@@ -566,14 +632,14 @@ fn record_failures(
                 if opts.stop.as_ref().is_some_and(StopToken::is_stopped) {
                     return Ok(None);
                 }
-                let w = worlds[key.world]
+                let w = worlds[s]
                     .instance(key.instance)
                     .map_err(anyhow::Error::msg)?;
                 let mut options = crate::record::RecordOptions::for_team(w.robot_count());
                 options.internals = true;
                 options.spec = Some(crate::record::RunSpec::new(
                     &opts.plan.worlds[key.world],
-                    &texts[key.world],
+                    &texts[s],
                     None,
                     Some(key.instance),
                     &config.method,

@@ -231,37 +231,118 @@ impl RunRecord {
     }
 }
 
-/// One method's line of a world's table.
+/// One configuration's line of a world's table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TableRow {
+    /// The configuration's label ([`super::Config::label`]).
     pub label: String,
+    /// Index of the configuration in the plan, and of the variant (the swept settings'
+    /// values, [`Plan::variants`]).
+    pub config: usize,
+    pub variant: usize,
     pub runs: usize,
+    pub successes: usize,
+    /// Percent of the runs.
     pub success_rate: f64,
     /// Mean over the successful runs.
     pub steps_to_goal: Option<f64>,
     pub mean_abs_cohesion_error: f64,
+    /// Half-width of the 95% confidence interval of that mean (1.96 standard errors).
+    pub mean_abs_cohesion_error_ci: f64,
     pub mean_connectivity: f64,
     pub min_nearest_obstacle: f64,
     pub robot_robot_contacts_per_run: f64,
+    /// Half-width of the 95% confidence interval of that mean (1.96 standard errors).
+    pub robot_robot_contacts_ci: f64,
     pub robot_obstacle_contacts_per_run: f64,
     pub runs_with_robot_contact: usize,
 }
 
-/// The table of one world: one row per configuration of the plan, from its records.
-pub fn world_table(plan: &Plan, world: &str, records: &[RunRecord]) -> Vec<TableRow> {
-    plan.configs
+impl TableRow {
+    /// The 95% Wilson score interval of the success rate, percent.
+    pub fn success_interval(&self) -> (f64, f64) {
+        wilson(self.successes, self.runs)
+    }
+}
+
+/// The 95% Wilson score interval of `k` successes in `n` trials, percent ((0, 100) for no
+/// trials).
+pub fn wilson(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 100.0);
+    }
+    let (z, n, p) = (1.96f64, n as f64, k as f64 / n as f64);
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z / (1.0 + z * z / n) * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    (
+        100.0 * (centre - half).max(0.0),
+        100.0 * (centre + half).min(1.0),
+    )
+}
+
+/// Mean and the half-width of its 95% confidence interval (1.96 standard errors; 0 for
+/// fewer than two values).
+fn mean_ci(xs: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = xs.clone().count();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let mean = xs.clone().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, 0.0);
+    }
+    let var = xs.map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+    (mean, 1.96 * (var / n as f64).sqrt())
+}
+
+/// The finished runs of world `w`, variant `v`, configuration `c`, from `records` in the
+/// plan's run-list order ([`Plan::keys`]).
+pub fn group<'a>(
+    plan: &Plan,
+    records: &'a [Option<RunRecord>],
+    w: usize,
+    v: usize,
+    c: usize,
+) -> Vec<&'a RunRecord> {
+    let first = plan.index(super::RunKey {
+        world: w,
+        variant: v,
+        config: c,
+        instance: 0,
+    });
+    records[first..first + plan.runs as usize]
         .iter()
-        .map(|c| {
-            let rs: Vec<&RunRecord> = records
-                .iter()
-                .filter(|r| r.world == world && r.method == c.method && r.noise == c.noise)
-                .collect();
+        .flatten()
+        .collect()
+}
+
+/// The (config, variant) pairs of a world's tables, in their order: configuration-major,
+/// so that one method's settings stand together.
+fn lines(plan: &Plan) -> Vec<(usize, usize)> {
+    let variants = plan.variants().len();
+    (0..plan.configs.len())
+        .flat_map(|c| (0..variants).map(move |v| (c, v)))
+        .collect()
+}
+
+/// The table of world `w`: one row per configuration and variant of the plan, from
+/// `records` in the plan's run-list order.
+pub fn world_table(plan: &Plan, w: usize, records: &[Option<RunRecord>]) -> Vec<TableRow> {
+    lines(plan)
+        .into_iter()
+        .map(|(c, v)| {
+            let rs = group(plan, records, w, v, c);
             let n = rs.len().max(1) as f64;
             let ok: Vec<&&RunRecord> = rs.iter().filter(|r| r.reached).collect();
             let mean = |f: &dyn Fn(&RunRecord) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
+            let cohesion = mean_ci(rs.iter().map(|r| r.mean_abs_cohesion_error));
+            let contacts = mean_ci(rs.iter().map(|r| r.contacts_robot_robot as f64));
             TableRow {
-                label: c.label(),
+                label: plan.configs[c].label(),
+                config: c,
+                variant: v,
                 runs: rs.len(),
+                successes: ok.len(),
                 success_rate: 100.0 * ok.len() as f64 / n,
                 steps_to_goal: (!ok.is_empty()).then(|| {
                     ok.iter()
@@ -270,12 +351,14 @@ pub fn world_table(plan: &Plan, world: &str, records: &[RunRecord]) -> Vec<Table
                         / ok.len() as f64
                 }),
                 mean_abs_cohesion_error: mean(&|r| r.mean_abs_cohesion_error),
+                mean_abs_cohesion_error_ci: cohesion.1,
                 mean_connectivity: mean(&|r| r.mean_connectivity),
                 min_nearest_obstacle: rs
                     .iter()
                     .map(|r| r.min_nearest_obstacle)
                     .fold(f64::INFINITY, f64::min),
                 robot_robot_contacts_per_run: mean(&|r| r.contacts_robot_robot as f64),
+                robot_robot_contacts_ci: contacts.1,
                 robot_obstacle_contacts_per_run: mean(&|r| r.contacts_robot_obstacle as f64),
                 runs_with_robot_contact: rs.iter().filter(|r| r.contacts_robot_robot > 0).count(),
             }
@@ -283,13 +366,47 @@ pub fn world_table(plan: &Plan, world: &str, records: &[RunRecord]) -> Vec<Table
         .collect()
 }
 
+/// The setting columns of a table line: their header cells and, per variant, the values.
+struct SettingColumns {
+    header: String,
+    rule: String,
+    values: Vec<String>,
+}
+
+impl SettingColumns {
+    fn new(plan: &Plan) -> Self {
+        let header: String = plan
+            .settings
+            .iter()
+            .map(|s| format!(" {} |", s.path))
+            .collect();
+        let rule = "---|".repeat(plan.settings.len());
+        let values = plan
+            .variants()
+            .iter()
+            .map(|v| v.iter().map(|x| format!(" {} |", fmt_num(*x))).collect())
+            .collect();
+        Self {
+            header,
+            rule,
+            values,
+        }
+    }
+}
+
 /// `summary.md`: per world, a table of the configurations.
+///
+/// `records` are in the plan's run-list order ([`Plan::keys`]); `ideal` is each world
+/// variant's R, world-major (`ideal[w * variants + v]`). A sweep's settings get a column
+/// each.
 pub fn summary_markdown(
     plan: &Plan,
     names: &[String],
     ideal: &[f64],
-    records: &[RunRecord],
+    records: &[Option<RunRecord>],
 ) -> String {
+    let variants = plan.variants().len();
+    let set = SettingColumns::new(plan);
     let mut s = String::from("# gamenav evaluation\n\n");
     s += &format!(
         "{} instances per world and configuration. Success: the team's centroid within T of \
@@ -299,13 +416,20 @@ pub fn summary_markdown(
         plan.runs
     );
     for (w, name) in names.iter().enumerate() {
-        s += &format!("## {name} (R = {})\n\n", fmt_num(ideal[w]));
-        s += "| method | runs | success | steps to goal | mean abs(cohesion - R) (m) | mean connectivity (%) | min nearest obstacle (m) | robot-robot contacts / run | runs with robot-robot contact | robot-obstacle contacts / run |\n";
-        s += "|---|---|---|---|---|---|---|---|---|---|\n";
-        for r in world_table(plan, name, records) {
+        let rs = &ideal[w * variants..(w + 1) * variants];
+        if rs.iter().all(|r| *r == rs[0]) {
+            s += &format!("## {name} (R = {})\n\n", fmt_num(rs[0]));
+        } else {
+            s += &format!("## {name} (R as swept)\n\n");
+        }
+        s += &format!("| method |{}", set.header);
+        s += " runs | success | steps to goal | mean abs(cohesion - R) (m) | mean connectivity (%) | min nearest obstacle (m) | robot-robot contacts / run | runs with robot-robot contact | robot-obstacle contacts / run |\n";
+        s += &format!("|---|{}---|---|---|---|---|---|---|---|---|\n", set.rule);
+        for r in world_table(plan, w, records) {
             s += &format!(
-                "| {} | {} | {:.0}% | {} | {:.3} | {:.1} | {} | {:.2} | {} | {:.2} |\n",
+                "| {} |{} {} | {:.0}% | {} | {:.3} | {:.1} | {} | {:.2} | {} | {:.2} |\n",
                 r.label,
+                set.values[r.variant],
                 r.runs,
                 r.success_rate,
                 r.steps_to_goal.map_or("-".into(), |x| format!("{x:.1}")),
@@ -326,13 +450,11 @@ pub fn summary_markdown(
               that arrived (mean over runs); path-length ratio, path over straight-line \
               distance (mean over robots, then runs); min separation, the smallest gap between \
               two robots' surfaces in any run; runs with a deadlock and runs that timed out.\n\n";
-        s += "| method | success | makespan (steps) | mean time to goal (s) | path-length ratio | min separation (m) | runs with a deadlock | timeouts |\n";
-        s += "|---|---|---|---|---|---|---|---|\n";
-        for c in &plan.configs {
-            let rs: Vec<&RunRecord> = records
-                .iter()
-                .filter(|r| r.world == *name && r.method == c.method && r.noise == c.noise)
-                .collect();
+        s += &format!("| method |{}", set.header);
+        s += " success | makespan (steps) | mean time to goal (s) | path-length ratio | min separation (m) | runs with a deadlock | timeouts |\n";
+        s += &format!("|---|{}---|---|---|---|---|---|---|\n", set.rule);
+        for (c, v) in lines(plan) {
+            let rs = group(plan, records, w, v, c);
             let mean_of =
                 |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
             let show =
@@ -343,8 +465,9 @@ pub fn summary_markdown(
                 .map(|r| r.min_separation)
                 .fold(f64::INFINITY, f64::min);
             s += &format!(
-                "| {} | {:.0}% | {} | {} | {} | {} | {} | {} |\n",
-                c.label(),
+                "| {} |{} {:.0}% | {} | {} | {} | {} | {} | {} |\n",
+                plan.configs[c].label(),
+                set.values[v],
                 100.0 * rs.iter().filter(|r| r.reached).count() as f64 / n,
                 show(
                     mean_of(
@@ -372,8 +495,12 @@ pub fn summary_markdown(
                 rs.iter().filter(|r| r.timeout).count(),
             );
         }
-        s += &games_table(plan, name, records);
+        s += &games_table(plan, w, records, &set);
         s += &format!("\n![{name}](figures/{name}.png)\n\n");
+        if !plan.settings.is_empty() {
+            s += &sweep_reading(plan, w, records);
+            s += &format!("![{name} trade-offs](figures/{name}_tradeoffs.png)\n\n");
+        }
     }
     s
 }
@@ -381,7 +508,12 @@ pub fn summary_markdown(
 /// A world's table of the games and the estimates: how near each method's games ended to
 /// an equilibrium and how wrong its robots' estimates of their neighbours were (methods
 /// that play no game with neighbours and estimate nothing show dashes).
-fn games_table(plan: &Plan, world: &str, records: &[RunRecord]) -> String {
+fn games_table(
+    plan: &Plan,
+    w: usize,
+    records: &[Option<RunRecord>],
+    set: &SettingColumns,
+) -> String {
     let mut s = String::from(
         "\nThe games and the estimates: games at an equilibrium, the share of the games with \
          neighbours whose Nash gap (what the player best placed to gain could save by switching \
@@ -393,13 +525,11 @@ fn games_table(plan: &Plan, world: &str, records: &[RunRecord]) -> String {
          over the pair's last 5 steps before each robot-robot contact that began (mean over \
          the runs with such a contact), beside the run mean of those same runs.\n\n",
     );
-    s += "| method | games with gap < 1e-6 | games at an equilibrium | mean Nash gap | max Nash gap | strategy error (m) | position error (m) | strategy error before contacts (m) | same runs' mean (m) |\n";
-    s += "|---|---|---|---|---|---|---|---|---|\n";
-    for c in &plan.configs {
-        let rs: Vec<&RunRecord> = records
-            .iter()
-            .filter(|r| r.world == world && r.method == c.method && r.noise == c.noise)
-            .collect();
+    s += &format!("| method |{}", set.header);
+    s += " games with gap < 1e-6 | games at an equilibrium | mean Nash gap | max Nash gap | strategy error (m) | position error (m) | strategy error before contacts (m) | same runs' mean (m) |\n";
+    s += &format!("|---|{}---|---|---|---|---|---|---|---|\n", set.rule);
+    for (c, v) in lines(plan) {
+        let rs = group(plan, records, w, v, c);
         let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
         let show = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map_or("-".into(), f);
         let fixed = |d: usize| move |x: f64| format!("{x:.d$}");
@@ -409,8 +539,9 @@ fn games_table(plan: &Plan, world: &str, records: &[RunRecord]) -> String {
             .filter(|r| r.estimation_error_before_contacts.is_some())
             .collect();
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            c.label(),
+            "| {} |{} {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            plan.configs[c].label(),
+            set.values[v],
             show(
                 mean(rs.iter().filter_map(|r| r.zero_gap_share).collect()),
                 &|x| format!("{:.1}%", 100.0 * x)
@@ -455,5 +586,50 @@ fn games_table(plan: &Plan, world: &str, records: &[RunRecord]) -> String {
             ),
         );
     }
+    s
+}
+
+/// A sweep's reading of world `w`: the Pareto front of success against robot-robot contacts
+/// per run, and the configurations with no robot-robot contact in any run.
+fn sweep_reading(plan: &Plan, w: usize, records: &[Option<RunRecord>]) -> String {
+    let rows: Vec<TableRow> = world_table(plan, w, records)
+        .into_iter()
+        .filter(|r| r.runs > 0)
+        .collect();
+    let variants = plan.variants();
+    let name = |r: &TableRow| format!("{} {}", r.label, plan.variant_label(&variants[r.variant]));
+    let front = super::figures::pareto(
+        &rows
+            .iter()
+            .map(|r| (r.robot_robot_contacts_per_run, r.success_rate))
+            .collect::<Vec<_>>(),
+    );
+    let mut s = String::from(
+        "Pareto front of success against robot-robot contacts per run (no configuration has \
+         both fewer contacts and more successes), from fewest contacts:\n\n",
+    );
+    for i in front {
+        let r = &rows[i];
+        s += &format!(
+            "- {}: {:.0}% success, {:.2} robot-robot contacts per run, mean abs(cohesion - R) {:.3} m\n",
+            name(r),
+            r.success_rate,
+            r.robot_robot_contacts_per_run,
+            r.mean_abs_cohesion_error
+        );
+    }
+    let free: Vec<String> = rows
+        .iter()
+        .filter(|r| r.runs_with_robot_contact == 0)
+        .map(|r| format!("{} ({:.0}% success)", name(r), r.success_rate))
+        .collect();
+    s += &format!(
+        "\nNo robot-robot contact in any run: {}.\n\n",
+        if free.is_empty() {
+            "none".to_owned()
+        } else {
+            free.join(", ")
+        }
+    );
     s
 }

@@ -144,6 +144,17 @@ pub fn apply_to_text(text: &str, path: &Path, set: &[(String, f64)]) -> Result<S
     Ok(changed)
 }
 
+/// The value the world file `text` gives the numeric field `field` (a setting's path),
+/// `None` where it has no such numeric field (or does not parse).
+pub fn value_in(text: &str, path: &Path, field: &str) -> Option<f64> {
+    let file = super::parse_file(text, path).ok()?;
+    let tree = serde_json::to_value(&file).ok()?;
+    field
+        .split('.')
+        .try_fold(&tree, |at, key| at.get(key))?
+        .as_f64()
+}
+
 /// `--set a=1 --set b=2`, for messages.
 pub fn describe(set: &[(String, f64)]) -> String {
     set.iter()
@@ -300,6 +311,9 @@ mod tests {
             format!("{:?}", before.team.start),
             format!("{:?}", after.team.start)
         );
+        assert_eq!(value_in(WORLD, path, "controller.tau"), Some(0.6));
+        assert_eq!(value_in(&text, path, "team.start.Grid.spacing"), Some(2.0));
+        assert_eq!(value_in(WORLD, path, "controller.taux"), None);
         // A whole-number field takes whole numbers.
         let text = set(&[("simulation.max_steps", 80.0)]).unwrap();
         assert_eq!(super::super::parse(&text, path).unwrap().max_steps, 80);
