@@ -276,6 +276,41 @@ fn a_sweep_runs_every_variant_as_the_edited_world_file_would() {
             .unwrap_or(0);
         assert!(len > 1000, "figures/{f}: {len} bytes");
     }
+    // A failed run's recording carries its variant's world: replayed, it gives the run's
+    // row.
+    let with = dir.path().join("with_failures");
+    let mut extra = SWEEP.to_vec();
+    extra.push("--record-failures");
+    let (code, _, err) = eval_small(&world, &with, &extra);
+    assert_eq!(code, Some(0), "{err}");
+    let failures = common::files_under(&with.join("failures"));
+    let swept = failures
+        .iter()
+        .find(|f| f.to_str().unwrap().contains("_tau0.7_max_acceleration2_"))
+        .unwrap_or_else(|| panic!("no failure of tau 0.7, acceleration 2 in {failures:?}"));
+    let name = swept.file_stem().unwrap().to_str().unwrap().to_owned();
+    let instance = name.rsplit('_').next().unwrap();
+    let method = name.split('_').nth(1).unwrap();
+    let row_file = dir.path().join("replayed.csv");
+    let (code, _, err) = gamenav(&[
+        "run",
+        "--reproduce",
+        with.join("failures").join(swept).to_str().unwrap(),
+        "--no-record",
+        "--csv",
+        row_file.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let replayed = body(&row_file);
+    let expected: Vec<String> = body(&out.join("runs.csv"))
+        .iter()
+        .filter(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            f[1] == instance && f[2] == method && f[4] == "0.7" && f[5] == "2"
+        })
+        .map(|l| without(l, 4, 2))
+        .collect();
+    assert_eq!(replayed, expected, "{name}");
     // Shards of the sweep merge into exactly its files.
     let mut shards = Vec::new();
     for k in 1..=2 {

@@ -239,9 +239,7 @@ pub(super) fn write_outputs(
                 } else {
                     cfg.method.to_string()
                 };
-                for (s, x) in r.plan.settings.iter().zip(&r.variants[*v]) {
-                    config += &format!("_{}{}", s.path, fmt_num(*x));
-                }
+                config += &r.plan.variant_slug(&r.variants[*v]);
                 CURVE_METRICS.iter().enumerate().map(move |(k, metric)| {
                     crate::record::CurveSeries {
                         world: r.names[*w].clone(),

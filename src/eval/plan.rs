@@ -218,6 +218,16 @@ impl Plan {
             .join(" ")
     }
 
+    /// A variant's values for file and entity names: `_tau0.6_alpha0.1` (named as in
+    /// [`Self::variant_label`]); empty without settings.
+    pub fn variant_slug(&self, values: &[f64]) -> String {
+        self.variant_label(values)
+            .split(' ')
+            .filter(|p| !p.is_empty())
+            .map(|p| format!("_{}", p.replace('=', "")))
+            .collect()
+    }
+
     /// Every run, world-major, then variant, then configuration, then instance.
     pub fn keys(&self) -> Vec<RunKey> {
         let variants = self.variants().len();

@@ -595,13 +595,7 @@ fn record_failures(
             .map(|(key, record, why)| -> anyhow::Result<Option<Failure>> {
                 let config = &opts.plan.configs[key.config];
                 let s = key.world * variants.len() + key.variant;
-                let settings: String = opts
-                    .plan
-                    .settings
-                    .iter()
-                    .zip(&variants[key.variant])
-                    .map(|(set, x)| format!("_{}{}", set.path, fmt_num(*x)))
-                    .collect();
+                let settings = opts.plan.variant_slug(&variants[key.variant]);
                 let name = format!(
                     "{}_{}{}{settings}_{}.rrd",
                     worlds[s].name,
