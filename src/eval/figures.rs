@@ -528,7 +528,7 @@ pub fn draw_heatmaps(dir: &Path, name: &str, plan: &Plan, rows: &[TableRow]) -> 
     register_font();
     for (c, cfg) in plan.configs.iter().enumerate() {
         let cells: Vec<&TableRow> = rows.iter().filter(|r| r.config == c).collect();
-        let file = format!("{name}_{}_heatmap", config_file_name(cfg));
+        let file = format!("{name}_{}_heatmap", cfg.file_name());
         let ny = if plan.settings.len() == 2 {
             plan.settings[1].values.len() as u32
         } else {
@@ -553,15 +553,6 @@ pub fn draw_heatmaps(dir: &Path, name: &str, plan: &Plan, rows: &[TableRow]) -> 
         )?;
     }
     Ok(())
-}
-
-/// A configuration's name in file names: `game`, `game_noise0.1`.
-pub(super) fn config_file_name(cfg: &Config) -> String {
-    if cfg.noise > 0.0 {
-        format!("{}_noise{}", cfg.method, fmt_num(cfg.noise))
-    } else {
-        cfg.method.clone()
-    }
 }
 
 fn draw_heatmap<DB: DrawingBackend>(

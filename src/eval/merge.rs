@@ -60,7 +60,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         .collect();
     let keys = plan.keys();
     let paths = plan.setting_paths();
-    let variants = plan.variants();
+    let variants = plan.variant_count();
     // The index of a run in the plan's run list.
     let index_of =
         |world: &str, settings: &[f64], method: &str, noise: f64, instance: u64| -> Option<usize> {
@@ -89,7 +89,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
     let mut curves = Curves::new();
     // The world parameters the outputs need, from the world files (as an evaluation does),
     // per world variant.
-    let worlds = load_worlds(&plan)?;
+    let texts = read_texts(&plan)?;
+    let (_, worlds) = variant_worlds(&plan, &texts)?;
     let outside = |path: &Path, line: u64, what: String| {
         BadInput(format!(
             "{}:{line}: {what} is not a run of the evaluation in plan.txt",
@@ -177,7 +178,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
                 .iter()
                 .position(|m| *m == row.metric)
                 .ok_or_else(|| at(format!("unknown metric {:?}", row.metric)))?;
-            let max = worlds[w * variants.len() + v].max_steps as usize;
+            let max = worlds[w * variants + v].max_steps as usize;
             if row.step as usize > max {
                 return Err(at(format!("step {} beyond the world's limit {max}", row.step)).into());
             }
@@ -200,11 +201,6 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         .into());
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let texts = plan
-        .worlds
-        .iter()
-        .map(|p| Ok((crate::world::read_text(p)?, p.clone())))
-        .collect::<anyhow::Result<Vec<_>>>()?;
     let mut results = Results::new(
         plan,
         names,

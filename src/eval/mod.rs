@@ -27,5 +27,5 @@ pub use run::{
 };
 
 use outputs::{Partial, Results, write_outputs};
-use run::load_worlds;
+use run::{read_texts, variant_worlds};
 pub use table::RunRecord;

@@ -25,13 +25,11 @@ pub(super) struct Results {
     pub file_variant: Vec<Option<usize>>,
 }
 
-/// Per world file text, the variant of `plan` whose values are the file's own, if any.
-pub(super) fn file_variants(
-    plan: &Plan,
-    texts: &[(String, std::path::PathBuf)],
-) -> Vec<Option<usize>> {
+/// Per world file of `plan` (its `texts`, in order), the variant whose values are the file's own, if any.
+pub(super) fn file_variants(plan: &Plan, texts: &[String]) -> Vec<Option<usize>> {
     texts
         .iter()
+        .zip(&plan.worlds)
         .map(|(text, path)| {
             let own: Option<Vec<f64>> = plan
                 .settings
@@ -234,12 +232,7 @@ pub(super) fn write_outputs(
             .iter()
             .flat_map(|((w, v, c), curve)| {
                 let cfg = &r.plan.configs[*c];
-                let mut config = if cfg.noise > 0.0 {
-                    format!("{}_noise{}", cfg.method, fmt_num(cfg.noise))
-                } else {
-                    cfg.method.to_string()
-                };
-                config += &r.plan.variant_slug(&r.variants[*v]);
+                let config = cfg.file_name() + &r.plan.variant_slug(&r.variants[*v]);
                 CURVE_METRICS.iter().enumerate().map(move |(k, metric)| {
                     crate::record::CurveSeries {
                         world: r.names[*w].clone(),

@@ -100,6 +100,15 @@ impl Config {
         }
     }
 
+    /// Name in file and entity names: `game`, `game_noise0.1`.
+    pub fn file_name(&self) -> String {
+        if self.noise > 0.0 {
+            format!("{}_noise{}", self.method, fmt_num(self.noise))
+        } else {
+            self.method.clone()
+        }
+    }
+
     /// Label used in tables and figures, e.g. `game` or `game +10% noise`.
     pub fn label(&self) -> String {
         if self.noise > 0.0 {
@@ -181,6 +190,11 @@ impl Plan {
         variants
     }
 
+    /// How many variants [`Self::variants`] gives: the product of the settings' value counts.
+    pub fn variant_count(&self) -> usize {
+        self.settings.iter().map(|s| s.values.len()).product()
+    }
+
     /// The (path, value) pairs of a variant's values, as [`crate::world::set::apply_to_text`]
     /// takes them.
     pub fn assignments(&self, values: &[f64]) -> Vec<(String, f64)> {
@@ -230,7 +244,7 @@ impl Plan {
 
     /// Every run, world-major, then variant, then configuration, then instance.
     pub fn keys(&self) -> Vec<RunKey> {
-        let variants = self.variants().len();
+        let variants = self.variant_count();
         let mut v = Vec::new();
         for world in 0..self.worlds.len() {
             for variant in 0..variants {
@@ -251,15 +265,24 @@ impl Plan {
 
     /// The index in [`Self::keys`] of a run.
     pub(crate) fn index(&self, key: RunKey) -> usize {
-        let variants = self.variants().len();
+        let variants = self.variant_count();
         let runs = self.runs as usize;
         ((key.world * variants + key.variant) * self.configs.len() + key.config) * runs
             + key.instance as usize
     }
 
-    /// The index of a variant by its values.
+    /// The index of a variant in [`Self::variants`] by its values (the first setting the
+    /// most significant digit).
     pub(crate) fn variant_index(&self, values: &[f64]) -> Option<usize> {
-        self.variants().iter().position(|v| v == values)
+        if values.len() != self.settings.len() {
+            return None;
+        }
+        self.settings
+            .iter()
+            .zip(values)
+            .try_fold(0, |index, (s, v)| {
+                Some(index * s.values.len() + s.values.iter().position(|x| x == v)?)
+            })
     }
 
     /// The plan as text: written as `plan.txt`, compared by `merge`.

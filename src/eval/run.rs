@@ -219,19 +219,33 @@ pub fn failure_reasons(r: &RunRecord) -> Vec<&'static str> {
     why
 }
 
-/// Every world variant of `plan`, world-major (`[w * variants + v]`), read and validated.
-pub(super) fn load_worlds(plan: &Plan) -> anyhow::Result<Vec<World>> {
+/// The text of each of the plan's world files.
+pub(super) fn read_texts(plan: &Plan) -> anyhow::Result<Vec<String>> {
+    plan.worlds
+        .iter()
+        .map(|p| world::read_text(p).map_err(anyhow::Error::from))
+        .collect()
+}
+
+/// Every world variant of `plan` from its world files' `texts`, world-major
+/// (`[w * variants + v]`): its text (the file with the variant's settings applied, which a
+/// failure's recording carries) and its world, each validated.
+pub(super) fn variant_worlds(
+    plan: &Plan,
+    texts: &[String],
+) -> anyhow::Result<(Vec<String>, Vec<World>)> {
     check_settings(plan)?;
     let variants = plan.variants();
-    let mut worlds = Vec::new();
-    for p in &plan.worlds {
-        let text = world::read_text(p)?;
+    let mut variant_texts = Vec::with_capacity(texts.len() * variants.len());
+    let mut worlds = Vec::with_capacity(texts.len() * variants.len());
+    for (t, p) in texts.iter().zip(&plan.worlds) {
         for v in &variants {
-            let text = world::set::apply_to_text(&text, p, &plan.assignments(v))?;
+            let text = world::set::apply_to_text(t, p, &plan.assignments(v))?;
             worlds.push(world::parse(&text, p)?);
+            variant_texts.push(text);
         }
     }
-    Ok(worlds)
+    Ok((variant_texts, worlds))
 }
 
 /// A plan's settings sweep distinct paths, each with at least one value.
@@ -340,27 +354,11 @@ fn start(out: &Path, identity: &journal::Identity, resume: bool) -> anyhow::Resu
 pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
     // Each world file read once: the world, its recordings' copy and the journal's hash all
     // come from the same text.
-    let texts: Vec<String> = opts
-        .plan
-        .worlds
-        .iter()
-        .map(|p| world::read_text(p).map_err(anyhow::Error::from))
-        .collect::<anyhow::Result<_>>()?;
+    let texts = read_texts(&opts.plan)?;
     let plan = &opts.plan;
-    check_settings(plan)?;
-    // Every world variant, world-major: its text (the world file with the variant's
-    // settings applied, which a failure's recording carries) and its world. Every variant
-    // is validated here, before any run.
+    // Every world variant, validated here, before any run.
+    let (variant_texts, worlds) = variant_worlds(plan, &texts)?;
     let variants = plan.variants();
-    let mut variant_texts: Vec<String> = Vec::with_capacity(texts.len() * variants.len());
-    let mut worlds: Vec<World> = Vec::with_capacity(texts.len() * variants.len());
-    for (t, p) in texts.iter().zip(&plan.worlds) {
-        for v in &variants {
-            let text = world::set::apply_to_text(t, p, &plan.assignments(v))?;
-            worlds.push(world::parse(&text, p)?);
-            variant_texts.push(text);
-        }
-    }
     let scenario = |key: &RunKey| key.world * variants.len() + key.variant;
     let names: Vec<String> = (0..texts.len())
         .map(|w| worlds[w * variants.len()].name.clone())
@@ -399,14 +397,7 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
         worlds.iter().map(|w| w.max_steps).collect(),
         worlds.iter().map(|w| w.game.ideal_distance).collect(),
     );
-    results.file_variant = super::outputs::file_variants(
-        plan,
-        &texts
-            .iter()
-            .cloned()
-            .zip(plan.worlds.iter().cloned())
-            .collect::<Vec<_>>(),
-    );
+    results.file_variant = super::outputs::file_variants(plan, &texts);
     // The runs the journal holds, each checked against the plan.
     let in_shard: std::collections::HashSet<usize> = keys.iter().map(|(i, _)| *i).collect();
     let resumed = entries.len() as u64;
@@ -597,14 +588,9 @@ fn record_failures(
                 let s = key.world * variants.len() + key.variant;
                 let settings = opts.plan.variant_slug(&variants[key.variant]);
                 let name = format!(
-                    "{}_{}{}{settings}_{}.rrd",
+                    "{}_{}{settings}_{}.rrd",
                     worlds[s].name,
-                    config.method,
-                    if config.noise > 0.0 {
-                        format!("_noise{}", fmt_num(config.noise))
-                    } else {
-                        String::new()
-                    },
+                    config.file_name(),
                     key.instance
                 );
                 let label = opts.plan.variant_label(&variants[key.variant]);
