@@ -770,9 +770,8 @@ impl<'a> Game<'a> {
         let hard = self.constraints(a, x, &mut scratch.constraints);
         let qs: &[Vec2] = &scratch.constraints;
         let tau = pr.tau;
-        // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
+        // How far inside the nearest of the tau-disks `qs` y is.
         let inside = |y: Vec2, qs: &[Vec2]| depth_inside(tau, y, qs);
-        let violation = |y: Vec2| (inside(y, &qs[..hard]), inside(y, &qs[hard..]));
         let soft_violation = |y: Vec2| inside(y, &qs[hard..]);
         let broken = qs
             .iter()
@@ -862,8 +861,10 @@ impl<'a> Game<'a> {
                         pick.offer(y, 0.0, soft_violation(y), c);
                     }
                 }
+                // The soft violation counts only where the hard constraints are met.
                 None => {
-                    let (vh, vs) = violation(y);
+                    let vh = inside(y, &qs[..hard]);
+                    let vs = if vh <= SLACK { soft_violation(y) } else { 0.0 };
                     pick.offer(y, vh, vs, c);
                 }
             }
@@ -1362,7 +1363,7 @@ mod tests {
         let hard = reference_constraints(g, a, x, scratch);
         let qs: &[Vec2] = scratch;
         let tau = pr.tau;
-        // (hard, soft) violation: how far inside the nearest tau-disk of each kind y is.
+        // How far inside the nearest of the tau-disks `qs` y is.
         let violation = |y: Vec2| {
             // tau minus the nearest distance of each kind (one square root each).
             let nearest = |qs: &[Vec2]| {
