@@ -14,6 +14,7 @@ pub mod bench;
 pub mod controller;
 pub mod eval;
 pub mod geom;
+pub mod kinematics;
 pub mod metrics;
 pub mod navigation;
 pub mod physics;

@@ -1,17 +1,33 @@
 //! The one module that owns rapier: bodies, colliders, actuation, stepping, contacts.
 //!
-//! Robots are dynamic rigid bodies with ball colliders and locked rotation; obstacles are
-//! fixed colliders (balls for point obstacles, cuboids for squares and rectangles); there is
-//! no gravity. A robot's velocity target is tracked by a bounded actuator: every physics
-//! step it applies the force that would close the velocity error in one step, capped at
-//! mass x max acceleration, and rapier resolves the contacts.
+//! Robots are dynamic rigid bodies with ball colliders; obstacles are fixed colliders (balls
+//! for point obstacles, cuboids for squares and rectangles); there is no gravity.
+//!
+//! - **Holonomic robots** have their rotation locked. A robot's velocity target is tracked
+//!   by a bounded actuator: every physics step it applies the force that would close the
+//!   velocity error in one step, capped at mass x max acceleration, and rapier resolves the
+//!   contacts.
+//! - **Differential-drive robots** turn. Every physics step the tracking law
+//!   ([`crate::kinematics`]) turns the velocity target into wheel speeds from the robot's
+//!   current heading; each wheel's speed moves towards its target by at most the wheel
+//!   acceleration limit; and the force and torque are applied that give the body that
+//!   forward speed and turn rate with its velocity along its heading at the end of the step
+//!   (the wheels' no-slip constraint). Both are capped by the tyres' grip (the team's max
+//!   acceleration, and the torque the same traction gives at the wheels), so a contact that
+//!   pushes harder shoves the robot, sideways too. Their colliders have some friction
+//!   ([`DIFF_DRIVE_FRICTION`]), so a glancing contact also turns them.
 
 use std::collections::HashSet;
 
 use rapier2d::prelude::*;
 
 use crate::geom::{Shape, Vec2, v2};
+use crate::kinematics::{DiffDrive, Heading, heading_vector};
 use crate::world::World;
+
+/// Friction coefficient of a differential-drive robot's collider (a rubber bumper; rapier
+/// averages it with the other collider's: obstacles and holonomic robots have none).
+pub const DIFF_DRIVE_FRICTION: f32 = 0.3;
 
 const KIND_ROBOT: u128 = 1 << 64;
 const KIND_OBSTACLE: u128 = 2 << 64;
@@ -93,6 +109,10 @@ pub struct Physics {
     targets: Vec<Vec2>,
     /// Robot velocities before the current physics step.
     before: Vec<Vector>,
+    /// The robots' drive, when they have two wheels (otherwise holonomic).
+    drive: Option<DiffDrive>,
+    /// Robot radius, m.
+    radius: f64,
 }
 
 fn to_rapier(v: Vec2) -> Vector {
@@ -110,6 +130,8 @@ impl Physics {
         pw.gravity = Vector::ZERO;
         pw.integration_parameters.dt = world.physics_dt as f32;
         let t = &world.team;
+        let drive = t.kinematics.differential().cloned();
+        let headings = drive.as_ref().map(|d| initial_headings(world, &d.heading));
         let robots = t
             .start
             .iter()
@@ -117,14 +139,19 @@ impl Physics {
             .map(|(i, p)| {
                 let body = RigidBodyBuilder::dynamic()
                     .translation(to_rapier(*p))
-                    .lock_rotations()
                     .can_sleep(false)
                     .user_data(KIND_ROBOT | i as u128);
                 let collider = ColliderBuilder::ball(t.radius as f32)
                     .mass(t.mass as f32)
-                    .friction(0.0)
                     .restitution(0.0)
                     .user_data(KIND_ROBOT | i as u128);
+                let (body, collider) = match &headings {
+                    None => (body.lock_rotations(), collider.friction(0.0)),
+                    Some(h) => (
+                        body.rotation(h[i] as f32),
+                        collider.friction(DIFF_DRIVE_FRICTION),
+                    ),
+                };
                 pw.insert(body, collider).0
             })
             .collect();
@@ -155,6 +182,8 @@ impl Physics {
             touching: HashSet::new(),
             targets: vec![Vec2::zeros(); t.start.len()],
             before: Vec::with_capacity(t.start.len()),
+            drive,
+            radius: t.radius,
         }
     }
 
@@ -184,6 +213,36 @@ impl Physics {
             .collect()
     }
 
+    /// Robot headings, radians (empty for holonomic robots, which have none).
+    pub fn headings(&self) -> Vec<f64> {
+        if self.drive.is_none() {
+            return Vec::new();
+        }
+        self.robots
+            .iter()
+            .map(|h| self.world.bodies[*h].rotation().angle() as f64)
+            .collect()
+    }
+
+    /// Every robot's wheel speeds [left, right], m/s, from its body's forward speed and
+    /// turn rate (empty for holonomic robots).
+    pub fn wheel_speeds(&self) -> Vec<[f64; 2]> {
+        let Some(d) = &self.drive else {
+            return Vec::new();
+        };
+        self.robots
+            .iter()
+            .map(|h| {
+                let body = &self.world.bodies[*h];
+                let heading = heading_vector(body.rotation().angle() as f64);
+                d.wheels(
+                    from_rapier(body.linvel()).dot(&heading),
+                    body.angvel() as f64,
+                )
+            })
+            .collect()
+    }
+
     /// Sets the velocity targets the actuators track until the next call. Non-finite
     /// targets are replaced by zero (stop) rather than handed to rapier.
     pub fn set_targets(&mut self, targets: &[Vec2]) {
@@ -210,15 +269,37 @@ impl Physics {
         let mut seen: HashSet<ContactPairId> = HashSet::new();
         let mut report = ContactReport::default();
         for _ in 0..self.substeps {
-            for (h, target) in self.robots.iter().zip(&self.targets) {
-                let body = &mut self.world.bodies[*h];
-                let mut dv = to_rapier(*target) - body.linvel();
-                let n = dv.length();
-                if n > max_dv {
-                    dv *= max_dv / n;
+            match &self.drive {
+                None => {
+                    for (h, target) in self.robots.iter().zip(&self.targets) {
+                        let body = &mut self.world.bodies[*h];
+                        let mut dv = to_rapier(*target) - body.linvel();
+                        let n = dv.length();
+                        if n > max_dv {
+                            dv *= max_dv / n;
+                        }
+                        body.reset_forces(false);
+                        body.add_force(dv * (self.mass / dt), true);
+                    }
                 }
-                body.reset_forces(false);
-                body.add_force(dv * (self.mass / dt), true);
+                Some(d) => {
+                    for (h, target) in self.robots.iter().zip(&self.targets) {
+                        let body = &mut self.world.bodies[*h];
+                        let (force, torque) = wheel_drive(
+                            d,
+                            body,
+                            *target,
+                            dt as f64,
+                            self.mass as f64,
+                            self.radius,
+                            self.max_acceleration as f64,
+                        );
+                        body.reset_forces(false);
+                        body.reset_torques(false);
+                        body.add_force(to_rapier(force), true);
+                        body.add_torque(torque as f32, true);
+                    }
+                }
             }
             // Velocities before the step: contacts that begin in it met at these speeds
             // (after it the solver has already stopped them).
@@ -308,6 +389,68 @@ impl Physics {
         }
         now
     }
+}
+
+/// Every robot's initial heading, radians: as the world gives them, or towards each robot's
+/// goal at time 0 (0 where a robot starts on its goal).
+fn initial_headings(world: &World, heading: &Heading) -> Vec<f64> {
+    let start = &world.team.start;
+    match heading {
+        Heading::Angle(a) => vec![*a; start.len()],
+        Heading::PerRobot(h) => h.clone(),
+        Heading::TowardsGoal => {
+            let (team_goal, _) = world.goal.at(0.0);
+            let goals = world.goal.per_robot();
+            start
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let g = goals.map_or(team_goal, |g| g[i]);
+                    let d = g - p;
+                    if d.norm() > 1e-9 { d.y.atan2(d.x) } else { 0.0 }
+                })
+                .collect()
+        }
+    }
+}
+
+/// The force and torque one physics step of `dt` applies to a differential-drive robot
+/// `body` tracking the velocity target `target` (see the module's documentation): the
+/// wheels move towards the tracking law's speeds within their acceleration limit, and the
+/// body gets the resulting forward speed along its heading at the end of the step and the
+/// resulting turn rate, both within the tyres' grip `grip` (m/s^2).
+fn wheel_drive(
+    d: &DiffDrive,
+    body: &RigidBody,
+    target: Vec2,
+    dt: f64,
+    mass: f64,
+    radius: f64,
+    grip: f64,
+) -> (Vec2, f64) {
+    let theta = body.rotation().angle() as f64;
+    let velocity = from_rapier(body.linvel());
+    let omega = body.angvel() as f64;
+    let forward = velocity.dot(&heading_vector(theta));
+    let now = d.wheels(forward, omega);
+    let (v, w) = d.track(target, theta);
+    let wanted = d.wheels(v, w);
+    let step = d.max_wheel_acceleration * dt;
+    let next = [0, 1].map(|k| now[k] + (wanted[k] - now[k]).clamp(-step, step));
+    let (v1, w1) = d.unicycle(next);
+    // Rapier integrates the new velocities: the heading at the end of the step is
+    // theta + w1 dt, and the velocity along it leaves no sideways slip there.
+    let mut dv = heading_vector(theta + w1 * dt) * v1 - velocity;
+    let most = grip * dt;
+    if dv.norm() > most {
+        dv *= most / dv.norm();
+    }
+    // A disk's moment of inertia, and the largest turn rate change the same traction
+    // gives at the wheels (force m grip at b / 2 from the centre).
+    let inertia = 0.5 * mass * radius * radius;
+    let most_turn = mass * grip * d.wheel_base / 2.0 / inertia * dt;
+    let dw = (w1 - omega).clamp(-most_turn, most_turn);
+    (dv * (mass / dt), dw * (inertia / dt))
 }
 
 #[cfg(test)]

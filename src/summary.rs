@@ -306,6 +306,10 @@ impl RunStats {
             self.estimation.restart();
         }
         self.hash.write_frame(f.positions, f.velocities);
+        // Differential-drive robots' headings too (holonomic robots have none).
+        for theta in f.headings {
+            self.hash.write(&theta.to_bits().to_le_bytes());
+        }
         self.trajectory_hash = self.hash.0;
         let m = &f.metrics;
         self.last = *m;

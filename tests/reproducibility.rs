@@ -29,6 +29,9 @@ impl Observer for FrameHash {
                 self.h.write_u64(x.to_bits());
             }
         }
+        for theta in f.headings {
+            self.h.write_u64(theta.to_bits());
+        }
         for d in f.decisions {
             self.h.write_u64(d.velocity.x.to_bits());
             self.h.write_u64(d.velocity.y.to_bits());
@@ -143,6 +146,11 @@ World(
 /// An 80-robot grid team (sensor noise makes some touch): to its step limit, or stopping at
 /// a goal it reaches.
 fn team80(goal_x: f64, stop: bool, steps: u64) -> World {
+    team80_with(goal_x, stop, steps, "Holonomic")
+}
+
+/// [`team80`] with the robots' `kinematics`.
+fn team80_with(goal_x: f64, stop: bool, steps: u64, kinematics: &str) -> World {
     let text = format!(
         r#"
 World(
@@ -150,6 +158,7 @@ World(
     team: (
         start: Grid(count: 80, columns: 10, spacing: 1.5, center: (0.0, 0.0)),
         radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+        kinematics: {kinematics},
     ),
     goal: Fixed(({goal_x}, 0.0)),
     reach_threshold: 1.0,
@@ -227,6 +236,55 @@ fn every_schedule_gives_the_same_frames() {
                 );
             }
         }
+    }
+}
+
+/// The same contract with differential-drive robots (their headings are in the hash): every
+/// schedule and thread count, and two runs at once on other threads.
+#[test]
+fn differential_drive_gives_the_same_frames_on_every_schedule_and_thread_count() {
+    let drive = "DifferentialDrive(wheel_base: 0.4, max_wheel_speed: 1.0, \
+                 max_wheel_acceleration: 3.0, lookahead: 0.1, heading: Degrees(30.0))";
+    let w = team80_with(30.0, false, 40, drive);
+    let holonomic = team80(30.0, false, 40);
+    for (method, noise) in [(Method::Game, 0.1), (Method::Orca, 0.0)] {
+        let reference = schedule_hash(&w, method, noise, Schedule::Serial);
+        assert_eq!(reference.1, 41);
+        assert_ne!(
+            reference,
+            schedule_hash(&holonomic, method, noise, Schedule::Serial),
+            "{method}: the drive changes the run"
+        );
+        for schedule in Schedule::ALL.into_iter().chain([Schedule::Auto]) {
+            assert_eq!(
+                reference,
+                schedule_hash(&w, method, noise, schedule),
+                "{method}, {schedule:?}"
+            );
+        }
+        for threads in [1, 2] {
+            let in_pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    schedule_hash(
+                        &w,
+                        method,
+                        noise,
+                        Schedule::Pool {
+                            physics_beside: true,
+                        },
+                    )
+                });
+            assert_eq!(reference, in_pool, "{method}, {threads} threads");
+        }
+        let twice: Vec<(u64, u64)> = std::thread::scope(|s| {
+            let a = s.spawn(|| schedule_hash(&w, method, noise, Schedule::Serial));
+            let b = s.spawn(|| schedule_hash(&w, method, noise, Schedule::Serial));
+            vec![a.join().unwrap(), b.join().unwrap()]
+        });
+        assert!(twice.iter().all(|x| *x == reference), "{method}: {twice:?}");
     }
 }
 

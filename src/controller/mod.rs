@@ -160,9 +160,18 @@ impl Method {
     }
 
     /// The controller this method runs in `world` (with the world's game parameters,
-    /// control period and speed limit).
+    /// control period and speed limit). With differential-drive robots, ORCA's agent radius
+    /// grows by the tracking law's margin ([`crate::kinematics::orca_margin`]).
     pub fn controller(self, world: &crate::world::World) -> Box<dyn Controller> {
-        self.controller_for(&world.game, world.control_period, world.team.max_speed)
+        let (period, speed) = (world.control_period, world.team.max_speed);
+        match (self, world.team.kinematics.differential()) {
+            (Method::Orca, Some(drive)) => {
+                let mut params = orca::OrcaParams::for_tau(world.game.tau);
+                params.radius += crate::kinematics::orca_margin(drive, period);
+                Box::new(orca::Orca::new(params, period, speed))
+            }
+            _ => self.controller_for(&world.game, period, speed),
+        }
     }
 
     /// The controller this method runs with the game parameters `params` (the baselines

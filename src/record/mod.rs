@@ -3,7 +3,8 @@
 //! Layout of a recording (entity paths):
 //! - `world/robots`: disks of the robots' true radius, one colour per robot, and their
 //!   velocity arrows (whose origins the blueprint maps to the disks' positions);
-//!   `world/trails` the recent path of each robot;
+//!   `world/trails` the recent path of each robot; `world/headings`, for differential-drive
+//!   robots, a triangle in each disk pointing where it faces;
 //! - `world/goal` (and `world/goal/threshold`, the circle of radius T); a moving goal's
 //!   `world/waypoints` (static); `world/obstacles/points` and `world/obstacles/areas` (static);
 //! - `metrics/...`: every metric as a scalar series.
@@ -588,6 +589,15 @@ impl Recorder {
                     .with_colors([color]),
                 )?;
                 let series = format!("robots/robot_{i}");
+                if let (Some(theta), Some([left, right])) = (f.headings.get(i), f.wheels.get(i)) {
+                    for (name, x) in [
+                        ("heading_deg", theta.to_degrees()),
+                        ("wheels/left", *left),
+                        ("wheels/right", *right),
+                    ] {
+                        rec.log(format!("{series}/{name}"), &rerun::Scalars::single(x))?;
+                    }
+                }
                 if let Some(g) = d.diagnostics::<GameDiagnostics>() {
                     if !g.estimates.is_empty() {
                         let neighbours = state.neighbours.of(i);
@@ -783,6 +793,25 @@ impl Recorder {
                 &rerun::LineStrips2D::new(strips)
                     .with_radii([0.03_f32])
                     .with_colors(self.colors.iter().copied()),
+            )?;
+        }
+        if !f.headings.is_empty() {
+            // Differential drive: a triangle in each disk points where the robot faces.
+            let r = world.team.radius;
+            let marks = f.positions.iter().zip(f.headings).map(|(c, theta)| {
+                let corner = |angle: f64, length: f64| {
+                    p(c + crate::kinematics::heading_vector(theta + angle) * (r * length))
+                };
+                let tip = corner(0.0, 0.85);
+                let spread = 140_f64.to_radians();
+                [tip, corner(spread, 0.6), corner(-spread, 0.6), tip]
+            });
+            rec.log(
+                "world/headings",
+                &rerun::LineStrips2D::new(marks)
+                    .with_radii([(0.12 * r) as f32])
+                    .with_draw_order(40.0)
+                    .with_colors([rerun::Color::from_rgb(25, 25, 25)]),
             )?;
         }
         if matches!(world.goal, Goal::Moving { .. }) {

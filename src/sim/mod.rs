@@ -46,6 +46,12 @@ pub struct Frame<'a> {
     pub positions: &'a [Vec2],
     /// True robot velocities after the step.
     pub velocities: &'a [Vec2],
+    /// True robot headings after the step, radians (differential drive; empty for
+    /// holonomic robots).
+    pub headings: &'a [f64],
+    /// Every robot's wheel speeds [left, right] after the step, m/s (differential drive;
+    /// empty for holonomic robots).
+    pub wheels: &'a [[f64; 2]],
     /// The decisions that drove this step (empty for frame 0).
     pub decisions: &'a [Decision],
     /// The goal at this frame's time.
@@ -360,6 +366,9 @@ pub struct Simulation {
     /// The current snapshot (shared with the frame being shown).
     positions: Arc<Vec<Vec2>>,
     velocities: Arc<Vec<Vec2>>,
+    /// Headings and wheel speeds of differential-drive robots (empty otherwise).
+    headings: Arc<Vec<f64>>,
+    wheels: Arc<Vec<[f64; 2]>>,
     /// Every robot's neighbours within sensing distance at the current positions.
     neighbours: Arc<sensing::Neighbours>,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.

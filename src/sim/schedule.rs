@@ -132,6 +132,8 @@ pub(super) struct Packet {
     pub goal_final: bool,
     pub positions: std::sync::Arc<Vec<Vec2>>,
     pub velocities: std::sync::Arc<Vec<Vec2>>,
+    pub headings: std::sync::Arc<Vec<f64>>,
+    pub wheels: std::sync::Arc<Vec<[f64; 2]>>,
     pub neighbours: std::sync::Arc<sensing::Neighbours>,
     /// The sensing graph the decisions were made on (the previous frame's).
     pub sensed: std::sync::Arc<sensing::Neighbours>,
@@ -189,6 +191,8 @@ impl<'a, 'o> Shower<'a, 'o> {
             time: p.time,
             positions: &p.positions,
             velocities: &p.velocities,
+            headings: &p.headings,
+            wheels: &p.wheels,
             decisions: &p.decisions,
             goal: p.goal,
             metrics,

@@ -36,6 +36,8 @@ impl Simulation {
             noise_seed: stream_seed(world.seed, world.instance, streams::NOISE),
             controller_seed: stream_seed(world.seed, world.instance, streams::CONTROLLER),
             velocities: Arc::new(physics.velocities()),
+            headings: Arc::new(physics.headings()),
+            wheels: Arc::new(physics.wheel_speeds()),
             world: Arc::new(world),
             physics,
             controller,
@@ -122,6 +124,10 @@ impl Simulation {
         self.step += 1;
         self.positions = Arc::new(self.physics.positions());
         self.velocities = Arc::new(self.physics.velocities());
+        if !self.headings.is_empty() {
+            self.headings = Arc::new(self.physics.headings());
+            self.wheels = Arc::new(self.physics.wheel_speeds());
+        }
         let sensed = std::mem::replace(
             &mut self.neighbours,
             Arc::new(sensing::Neighbours::build(
@@ -178,6 +184,8 @@ impl Simulation {
             goal_final,
             positions: self.positions.clone(),
             velocities: self.velocities.clone(),
+            headings: self.headings.clone(),
+            wheels: self.wheels.clone(),
             neighbours: self.neighbours.clone(),
             sensed,
             decisions,

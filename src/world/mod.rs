@@ -136,6 +136,8 @@ pub struct Team {
     pub mass: f64,
     pub max_speed: f64,
     pub max_acceleration: f64,
+    /// How the robots move (holonomic unless the world gives them a differential drive).
+    pub kinematics: crate::kinematics::Kinematics,
 }
 
 /// The robots' range sensor: what sensing, the connectivity metric and the recorder's

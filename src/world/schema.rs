@@ -97,8 +97,56 @@ pub struct TeamSpec {
     pub mass: f64,
     /// Speed limit of the velocity target, m/s.
     pub max_speed: f64,
-    /// Actuator limit: the largest acceleration the drive applies, m/s^2.
+    /// Actuator limit: the largest acceleration the drive applies, m/s^2. With
+    /// differential drive, the tyres' grip: the largest acceleration their friction gives
+    /// the body, forwards or sideways (a contact that pushes harder shoves the robot).
     pub max_acceleration: f64,
+    /// How the robots move: `Holonomic` (default: in any direction at once) or
+    /// `DifferentialDrive(...)`.
+    #[serde(default)]
+    pub kinematics: KinematicsSpec,
+}
+
+/// How the robots move.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub enum KinematicsSpec {
+    /// In any direction at once: the velocity target is the body's.
+    #[default]
+    Holonomic,
+    /// Two wheels on an axle through the disk's centre: no sideways motion, bounded wheel
+    /// speeds and accelerations. The velocity target is tracked by the point `lookahead`
+    /// ahead of the axle (feedback linearisation; see `gamenav::kinematics`).
+    DifferentialDrive {
+        /// Distance between the wheels, m (at most the robot's diameter).
+        wheel_base: f64,
+        /// Largest wheel speed, m/s.
+        max_wheel_speed: f64,
+        /// Largest change of a wheel's speed, m/s^2.
+        max_wheel_acceleration: f64,
+        /// Distance of the tracked point ahead of the axle, m (at most the robot's radius).
+        lookahead: f64,
+        /// Back up towards a target behind the robot instead of turning in place. Default
+        /// false.
+        #[serde(default)]
+        reverse: bool,
+        /// The initial headings. Default `TowardsGoal`.
+        #[serde(default)]
+        heading: HeadingSpec,
+    },
+}
+
+/// The robots' initial headings.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub enum HeadingSpec {
+    /// Each robot faces its own goal at the start.
+    #[default]
+    TowardsGoal,
+    /// Every robot faces this way, degrees counter-clockwise from +x.
+    Degrees(f64),
+    /// One heading per robot, degrees, in robot order.
+    PerRobot(Vec<f64>),
 }
 
 /// Start positions of the team.

@@ -4,6 +4,7 @@
 use crate::controller::Method;
 use crate::controller::game::{ActionRule, GameParams, NeighbourGoals};
 use crate::geom::{Shape, Vec2, v2};
+use crate::kinematics::{DiffDrive, Heading, Kinematics};
 
 use super::schema::*;
 use super::*;
@@ -109,6 +110,7 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
     let mass = positive("team.mass", t.mass)?;
     let max_speed = positive("team.max_speed", t.max_speed)?;
     let max_acceleration = positive("team.max_acceleration", t.max_acceleration)?;
+    let kinematics = kinematics(&t.kinematics, radius)?;
     let mut rng = ChaCha8Rng::seed_from_u64(f.seed);
     let start = match &t.start {
         StartSpec::Grid {
@@ -347,6 +349,21 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
     for (i, p) in start.iter().enumerate() {
         within(&format!("team.start (robot {i})"), *p)?;
     }
+    if let Some(DiffDrive {
+        heading: Heading::PerRobot(headings),
+        ..
+    }) = kinematics.differential()
+        && headings.len() != start.len()
+    {
+        return bad(
+            "team.kinematics.DifferentialDrive.heading",
+            format!(
+                "PerRobot lists {} headings for {} robots: give one per robot",
+                headings.len(),
+                start.len()
+            ),
+        );
+    }
     for (k, o) in obstacles.iter().enumerate() {
         if o.bounding_radius() > MAX_COORD {
             return bad(
@@ -379,6 +396,7 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
             mass,
             max_speed,
             max_acceleration,
+            kinematics,
         },
         goal,
         reach_threshold,
@@ -389,6 +407,55 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         randomize,
         instance: None,
     })
+}
+
+/// The robots' drive, checked against their radius (wheels and tracked point within the
+/// disk).
+fn kinematics(k: &KinematicsSpec, radius: f64) -> Check<Kinematics> {
+    let KinematicsSpec::DifferentialDrive {
+        wheel_base,
+        max_wheel_speed,
+        max_wheel_acceleration,
+        lookahead,
+        reverse,
+        heading,
+    } = k
+    else {
+        return Ok(Kinematics::Holonomic);
+    };
+    let field = |name: &str| format!("team.kinematics.DifferentialDrive.{name}");
+    let wheel_base = positive(&field("wheel_base"), *wheel_base)?;
+    if wheel_base > 2.0 * radius {
+        return bad(
+            field("wheel_base"),
+            format!("{wheel_base} m: the wheels must fit under the robot, at most its diameter {} m", 2.0 * radius),
+        );
+    }
+    let lookahead = positive(&field("lookahead"), *lookahead)?;
+    if lookahead > radius {
+        return bad(
+            field("lookahead"),
+            format!("{lookahead} m: the tracked point must lie within the robot, at most its radius {radius} m"),
+        );
+    }
+    let heading = match heading {
+        HeadingSpec::TowardsGoal => Heading::TowardsGoal,
+        HeadingSpec::Degrees(d) => Heading::Angle(finite(&field("heading.Degrees"), *d)?.to_radians()),
+        HeadingSpec::PerRobot(ds) => Heading::PerRobot(
+            ds.iter()
+                .enumerate()
+                .map(|(k, d)| Ok(finite(&field(&format!("heading.PerRobot[{k}]")), *d)?.to_radians()))
+                .collect::<Check<_>>()?,
+        ),
+    };
+    Ok(Kinematics::DifferentialDrive(DiffDrive {
+        wheel_base,
+        max_wheel_speed: positive(&field("max_wheel_speed"), *max_wheel_speed)?,
+        max_wheel_acceleration: positive(&field("max_wheel_acceleration"), *max_wheel_acceleration)?,
+        lookahead,
+        reverse: *reverse,
+        heading,
+    }))
 }
 
 fn non_negative_point(field: &str, p: P2) -> Check<Vec2> {
