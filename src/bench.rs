@@ -92,6 +92,48 @@ pub fn swarm_world(robots: usize) -> anyhow::Result<World> {
     Ok(world::parse(&swarm_world_text(robots), Path::new(&name))?)
 }
 
+/// The robots' drive in a bench run: the swarm world's holonomic robots, or the same
+/// swarm with the differential drive of the `*_diff_drive.ron` worlds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Drive {
+    Holonomic,
+    DifferentialDrive,
+}
+
+impl Drive {
+    /// The name on the command line and in the table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Drive::Holonomic => "holonomic",
+            Drive::DifferentialDrive => "diff-drive",
+        }
+    }
+
+    /// The drive called `name`.
+    pub fn parse(name: &str) -> Option<Drive> {
+        [Drive::Holonomic, Drive::DifferentialDrive]
+            .into_iter()
+            .find(|d| d.name() == name)
+    }
+
+    /// `world` with this drive: the differential drive of the `*_diff_drive.ron` worlds
+    /// (wheels 0.4 m apart, 1 m/s, 3 m/s^2, the tracked point 0.1 m ahead, facing the goal).
+    pub fn apply(self, mut world: World) -> World {
+        if self == Drive::DifferentialDrive {
+            world.team.kinematics =
+                crate::kinematics::Kinematics::DifferentialDrive(crate::kinematics::DiffDrive {
+                    wheel_base: 0.4,
+                    max_wheel_speed: 1.0,
+                    max_wheel_acceleration: 3.0,
+                    lookahead: 0.1,
+                    reverse: false,
+                    heading: crate::kinematics::Heading::TowardsGoal,
+                });
+        }
+        world
+    }
+}
+
 /// One variant's medians at one team size.
 #[derive(Clone, Debug)]
 pub struct Measurement {
@@ -110,6 +152,7 @@ pub struct Measurement {
 pub struct Row {
     pub robots: usize,
     pub method: Method,
+    pub drive: Drive,
     pub steps: u64,
     /// Simulated seconds.
     pub simulated: f64,
@@ -265,10 +308,12 @@ fn full(
 
 /// Benchmarks `robots` (each size in turn) for `seconds` simulated seconds with `method`,
 /// `repeats` times per variant, writing the recordings into `scratch` (deleted after
-/// measuring). `progress` hears about every finished measurement.
+/// measuring). With several `drives`, each repeat runs every drive's variants in turn, so
+/// they are measured side by side. `progress` hears about every finished measurement.
 pub fn run(
     robots: &[usize],
     methods: &[Method],
+    drives: &[Drive],
     seconds: f64,
     repeats: usize,
     scratch: &Path,
@@ -276,75 +321,125 @@ pub fn run(
 ) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
     for &n in robots {
-        let world = swarm_world(n)?;
-        let steps = (seconds / world.control_period).round().max(1.0) as u64;
         for &method in methods {
-            let mut walls = [Vec::new(), Vec::new(), Vec::new()];
-            let mut peaks = [0u64; 3];
-            let mut bytes = None;
-            let (mut iterations, mut eigensolver) = (0.0, 0.0);
+            let mut per_drive = Vec::new();
             for r in 0..repeats {
-                reset_peak_memory();
-                walls[0].push(physics_only(&world, steps)?);
-                peaks[0] = peaks[0].max(peak_memory());
-                reset_peak_memory();
-                let (wall, c) = full(&world, method, steps, None)?;
-                walls[1].push(wall);
-                peaks[1] = peaks[1].max(peak_memory());
-                iterations = c.iterations as f64 / c.decisions.max(1) as f64;
-                eigensolver = c.eigensolver as f64 / c.frames.max(1) as f64;
-                let path: PathBuf = scratch.join(format!("bench_{n}_{}.rrd", method.name()));
-                reset_peak_memory();
-                walls[2].push(full(&world, method, steps, Some(&path))?.0);
-                peaks[2] = peaks[2].max(peak_memory());
-                bytes = Some(std::fs::metadata(&path)?.len());
-                std::fs::remove_file(&path)?;
-                progress(&format!(
-                    "{n} robots, {}, repeat {}/{repeats}: physics {:.2} s, full {:.2} s, \
-                     recorded {:.2} s",
-                    method.name(),
-                    r + 1,
-                    walls[0][r],
-                    walls[1][r],
-                    walls[2][r]
-                ));
+                for (k, &drive) in drives.iter().enumerate() {
+                    if per_drive.len() <= k {
+                        per_drive.push(Tally::default());
+                    }
+                    let world = drive.apply(swarm_world(n)?);
+                    per_drive[k].repeat(
+                        &world, n, method, drive, r, repeats, seconds, scratch, progress,
+                    )?;
+                }
             }
-            let m = |k: usize| Measurement {
-                wall: median(&walls[k]),
-                walls: walls[k].clone(),
-                peak_memory: peaks[k],
-                recording_bytes: if k == 2 { bytes } else { None },
-            };
-            rows.push(Row {
-                robots: n,
-                method,
-                steps,
-                simulated: steps as f64 * world.control_period,
-                physics: m(0),
-                full: m(1),
-                recorded: m(2),
-                game_iterations: iterations,
-                eigensolver_iterations: eigensolver,
-            });
+            for (tally, &drive) in per_drive.into_iter().zip(drives) {
+                rows.push(tally.row(n, method, drive));
+            }
         }
     }
     Ok(rows)
 }
 
+/// One drive's measurements over the repeats.
+#[derive(Default)]
+struct Tally {
+    walls: [Vec<f64>; 3],
+    peaks: [u64; 3],
+    bytes: Option<u64>,
+    iterations: f64,
+    eigensolver: f64,
+    steps: u64,
+    control_period: f64,
+}
+
+impl Tally {
+    /// Repeat `r` of the three variants of `world`.
+    #[allow(clippy::too_many_arguments)]
+    fn repeat(
+        &mut self,
+        world: &World,
+        n: usize,
+        method: Method,
+        drive: Drive,
+        r: usize,
+        repeats: usize,
+        seconds: f64,
+        scratch: &Path,
+        progress: &mut dyn FnMut(&str),
+    ) -> anyhow::Result<()> {
+        let steps = (seconds / world.control_period).round().max(1.0) as u64;
+        self.steps = steps;
+        self.control_period = world.control_period;
+        let (walls, peaks) = (&mut self.walls, &mut self.peaks);
+        reset_peak_memory();
+        walls[0].push(physics_only(world, steps)?);
+        peaks[0] = peaks[0].max(peak_memory());
+        reset_peak_memory();
+        let (wall, c) = full(world, method, steps, None)?;
+        walls[1].push(wall);
+        peaks[1] = peaks[1].max(peak_memory());
+        self.iterations = c.iterations as f64 / c.decisions.max(1) as f64;
+        self.eigensolver = c.eigensolver as f64 / c.frames.max(1) as f64;
+        let path: PathBuf =
+            scratch.join(format!("bench_{n}_{}_{}.rrd", method.name(), drive.name()));
+        reset_peak_memory();
+        walls[2].push(full(world, method, steps, Some(&path))?.0);
+        peaks[2] = peaks[2].max(peak_memory());
+        self.bytes = Some(std::fs::metadata(&path)?.len());
+        std::fs::remove_file(&path)?;
+        progress(&format!(
+            "{n} robots, {}, {}, repeat {}/{repeats}: physics {:.2} s, full {:.2} s, \
+             recorded {:.2} s",
+            method.name(),
+            drive.name(),
+            r + 1,
+            walls[0][r],
+            walls[1][r],
+            walls[2][r]
+        ));
+        Ok(())
+    }
+
+    /// The medians, as a table row.
+    fn row(self, robots: usize, method: Method, drive: Drive) -> Row {
+        let m = |k: usize| Measurement {
+            wall: median(&self.walls[k]),
+            walls: self.walls[k].clone(),
+            peak_memory: self.peaks[k],
+            recording_bytes: if k == 2 { self.bytes } else { None },
+        };
+        Row {
+            robots,
+            method,
+            drive,
+            steps: self.steps,
+            simulated: self.steps as f64 * self.control_period,
+            physics: m(0),
+            full: m(1),
+            recorded: m(2),
+            game_iterations: self.iterations,
+            eigensolver_iterations: self.eigensolver,
+        }
+    }
+}
+
 /// The results as a Markdown table.
 pub fn table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| robots | method | physics RTF | full RTF | recorded RTF | full robot-steps/s | \
+        "| robots | method | drive | physics RTF | full RTF | recorded RTF | full robot-steps/s | \
          full/physics | recorded/full | B/robot/frame | peak MB (phys/full/rec) | \
-         game it. | eig. it. |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|\n",
+         game it. | eig. it. |\n|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|\n",
     );
     let mb = |b: u64| b as f64 / (1024.0 * 1024.0);
     for r in rows {
         s += &format!(
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.1} | {:.0} / {:.0} / \
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.1} | {:.0} / {:.0} / \
              {:.0} | {:.1} | {:.0} |\n",
             r.robots,
             r.method.name(),
+            r.drive.name(),
             r.rtf(&r.physics),
             r.rtf(&r.full),
             r.rtf(&r.recorded),

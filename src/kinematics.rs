@@ -206,10 +206,7 @@ mod tests {
         let (v, omega) = d.track(v2(-0.5, -0.01), 0.0);
         assert_eq!(v, 0.0);
         assert!(omega < 0.0, "turns the short way: {omega}");
-        let back = DiffDrive {
-            reverse: true,
-            ..d
-        };
+        let back = DiffDrive { reverse: true, ..d };
         let (v, omega) = back.track(v2(-0.5, 0.0), 0.0);
         assert_eq!((v, omega), (-0.5, 0.0));
         // Backing up, the point behind the axle moves at the target velocity.

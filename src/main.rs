@@ -23,6 +23,11 @@ fn parse_method(s: &str) -> Result<Method, String> {
     })
 }
 
+fn parse_drive(s: &str) -> Result<gamenav::bench::Drive, String> {
+    gamenav::bench::Drive::parse(s)
+        .ok_or_else(|| format!("unknown drive {s:?}; known: holonomic, diff-drive"))
+}
+
 fn parse_noise(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(x) if x.is_finite() && (0.0..=10.0).contains(&x) => Ok(x),
@@ -209,6 +214,11 @@ enum Command {
         /// Methods, compared side by side.
         #[arg(long, value_delimiter = ',', default_value = "game", value_parser = parse_method)]
         method: Vec<Method>,
+        /// The robots' drives, measured side by side (each repeat runs every drive):
+        /// `holonomic` (the swarm world's) and `diff-drive` (the same swarm with the
+        /// differential drive of the *_diff_drive.ron worlds).
+        #[arg(long, value_delimiter = ',', default_value = "holonomic", value_parser = parse_drive)]
+        drive: Vec<gamenav::bench::Drive>,
         /// Where the recordings are written while measuring (deleted afterwards).
         #[arg(long, default_value = "recordings", value_name = "DIR")]
         scratch: PathBuf,
@@ -438,6 +448,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             seconds,
             repeats,
             method,
+            drive,
             scratch,
             world_text,
         } => {
@@ -457,6 +468,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let rows = gamenav::bench::run(
                 &robots,
                 &method,
+                &drive,
                 seconds,
                 repeats as usize,
                 &scratch,

@@ -49,7 +49,10 @@ struct Track {
 impl Observer for Track {
     fn on_frame(&mut self, _: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         anyhow::ensure!(f.headings.len() == f.positions.len(), "a heading per robot");
-        anyhow::ensure!(f.wheels.len() == f.positions.len(), "wheel speeds per robot");
+        anyhow::ensure!(
+            f.wheels.len() == f.positions.len(),
+            "wheel speeds per robot"
+        );
         for (p, v) in f.positions.iter().zip(f.velocities) {
             anyhow::ensure!(
                 gamenav::geom::finite(*p) && gamenav::geom::finite(*v),
@@ -106,7 +109,10 @@ fn without_contacts_a_robot_never_slides_sideways_and_its_wheels_keep_their_limi
             fastest = fastest.max(w[0].abs()).max(w[1].abs());
         }
     }
-    assert!(fastest <= max_speed * (1.0 + 1e-3), "a wheel at {fastest} m/s");
+    assert!(
+        fastest <= max_speed * (1.0 + 1e-3),
+        "a wheel at {fastest} m/s"
+    );
     assert!(fastest > 0.5 * max_speed, "the wheels were used: {fastest}");
     for pair in t.wheels.windows(2) {
         for (a, b) in pair[0].iter().zip(&pair[1]) {
@@ -146,11 +152,17 @@ fn a_robot_turns_in_place_to_face_a_goal_behind_it() {
         // In place while the goal is behind it; then it curves forwards into the last
         // quarter turn.
         if error > std::f64::consts::FRAC_PI_2 {
-            assert!(moved < 0.01, "frame {k}: moved {moved} m with the goal behind");
+            assert!(
+                moved < 0.01,
+                "frame {k}: moved {moved} m with the goal behind"
+            );
         }
         // The tracked point leads the axle by the look-ahead distance (0.1 m): the last
         // quarter turn is an arc of about that size.
-        assert!(moved < 0.15, "frame {k}: moved {moved} m before facing the goal");
+        assert!(
+            moved < 0.15,
+            "frame {k}: moved {moved} m before facing the goal"
+        );
     }
     assert!(s.stats.reached_step.is_some(), "then it drives there: {s}");
 }
@@ -188,10 +200,7 @@ fn headings_start_towards_the_goal_by_default() {
         1,
     );
     let (t, _) = run(w, Method::Greedy);
-    let expected = [
-        std::f64::consts::FRAC_PI_2,
-        (3.0_f64).atan2(-2.0),
-    ];
+    let expected = [std::f64::consts::FRAC_PI_2, (3.0_f64).atan2(-2.0)];
     for (h, e) in t.headings[0].iter().zip(expected) {
         assert!((h - e).abs() < 1e-6, "{h} vs {e}");
     }
@@ -211,7 +220,11 @@ impl gamenav::controller::Controller for Blind {
         _: &mut dyn rand::RngCore,
     ) -> gamenav::controller::Decision {
         let d = obs.goal - obs.position;
-        let v = if d.norm() > 0.05 { d / d.norm() * 0.8 } else { d * 0.0 };
+        let v = if d.norm() > 0.05 {
+            d / d.norm() * 0.8
+        } else {
+            d * 0.0
+        };
         gamenav::controller::Decision::velocity(v)
     }
 }
@@ -235,9 +248,53 @@ fn a_contact_can_shove_a_robot_sideways() {
         .unwrap();
     assert!(t.touched, "the robots touch");
     let pushed = t.positions.last().unwrap()[1].x - 1.0;
-    assert!(pushed > 0.2, "the pushed robot moved sideways by {pushed} m");
+    assert!(
+        pushed > 0.2,
+        "the pushed robot moved sideways by {pushed} m"
+    );
     assert!(
         lateral(&t).fold(0.0, f64::max) > 0.05,
         "and slid sideways while pushed"
     );
+}
+
+#[test]
+fn a_bad_drive_is_rejected_naming_its_field() {
+    let base =
+        std::fs::read_to_string(common::root().join("worlds/circle_diff_drive.ron")).unwrap();
+    for (from, to, field) in [
+        ("wheel_base: 0.4", "wheel_base: 0.6", "wheel_base"),
+        ("wheel_base: 0.4", "wheel_base: -0.4", "wheel_base"),
+        (
+            "max_wheel_speed: 1.0",
+            "max_wheel_speed: 0.0",
+            "max_wheel_speed",
+        ),
+        (
+            "max_wheel_acceleration: 3.0",
+            "max_wheel_acceleration: inf",
+            "max_wheel_acceleration",
+        ),
+        ("lookahead: 0.1", "lookahead: NaN", "lookahead"),
+        ("lookahead: 0.1", "lookahead: 0.3", "lookahead"),
+        (
+            "lookahead: 0.1,",
+            "lookahead: 0.1, heading: PerRobot([0.0, 90.0]),",
+            "heading",
+        ),
+        (
+            "lookahead: 0.1,",
+            "lookahead: 0.1, heading: Degrees(inf),",
+            "heading.Degrees",
+        ),
+    ] {
+        let text = base.replacen(from, to, 1);
+        let err = gamenav::world::parse(&text, Path::new("bad.ron"))
+            .expect_err(&format!("{to} must be rejected"))
+            .to_string();
+        assert!(
+            err.contains(&format!("team.kinematics.DifferentialDrive.{field}")),
+            "{to}: {err}"
+        );
+    }
 }

@@ -428,6 +428,26 @@ impl World {
             t.max_speed,
             t.max_acceleration
         );
+        if let Some(d) = t.kinematics.differential() {
+            let heading = match &d.heading {
+                crate::kinematics::Heading::TowardsGoal => "towards the goal".to_owned(),
+                crate::kinematics::Heading::Angle(a) => format!("{} deg", a.to_degrees()),
+                crate::kinematics::Heading::PerRobot(_) => "one per robot".to_owned(),
+            };
+            let _ = writeln!(
+                s,
+                "  kinematics: differential drive, wheel base {} m, wheel speed {} m/s, wheel acceleration {} m/s^2, tracked point {} m ahead, {}, heading {heading}",
+                d.wheel_base,
+                d.max_wheel_speed,
+                d.max_wheel_acceleration,
+                d.lookahead,
+                if d.reverse {
+                    "reverses"
+                } else {
+                    "forward only"
+                },
+            );
+        }
         match &self.goal {
             Goal::Fixed(g) => {
                 let _ = writeln!(s, "  goal: fixed at ({}, {})", g.x, g.y);

@@ -428,30 +428,42 @@ fn kinematics(k: &KinematicsSpec, radius: f64) -> Check<Kinematics> {
     if wheel_base > 2.0 * radius {
         return bad(
             field("wheel_base"),
-            format!("{wheel_base} m: the wheels must fit under the robot, at most its diameter {} m", 2.0 * radius),
+            format!(
+                "{wheel_base} m: the wheels must fit under the robot, at most its diameter {} m",
+                2.0 * radius
+            ),
         );
     }
     let lookahead = positive(&field("lookahead"), *lookahead)?;
     if lookahead > radius {
         return bad(
             field("lookahead"),
-            format!("{lookahead} m: the tracked point must lie within the robot, at most its radius {radius} m"),
+            format!(
+                "{lookahead} m: the tracked point must lie within the robot, at most its radius {radius} m"
+            ),
         );
     }
     let heading = match heading {
         HeadingSpec::TowardsGoal => Heading::TowardsGoal,
-        HeadingSpec::Degrees(d) => Heading::Angle(finite(&field("heading.Degrees"), *d)?.to_radians()),
+        HeadingSpec::Degrees(d) => {
+            Heading::Angle(finite(&field("heading.Degrees"), *d)?.to_radians())
+        }
         HeadingSpec::PerRobot(ds) => Heading::PerRobot(
             ds.iter()
                 .enumerate()
-                .map(|(k, d)| Ok(finite(&field(&format!("heading.PerRobot[{k}]")), *d)?.to_radians()))
+                .map(|(k, d)| {
+                    Ok(finite(&field(&format!("heading.PerRobot[{k}]")), *d)?.to_radians())
+                })
                 .collect::<Check<_>>()?,
         ),
     };
     Ok(Kinematics::DifferentialDrive(DiffDrive {
         wheel_base,
         max_wheel_speed: positive(&field("max_wheel_speed"), *max_wheel_speed)?,
-        max_wheel_acceleration: positive(&field("max_wheel_acceleration"), *max_wheel_acceleration)?,
+        max_wheel_acceleration: positive(
+            &field("max_wheel_acceleration"),
+            *max_wheel_acceleration,
+        )?,
         lookahead,
         reverse: *reverse,
         heading,
