@@ -247,6 +247,8 @@ fn bench_reports_every_size_and_cleans_up() {
             "1",
             "--repeats",
             "1",
+            "--drive",
+            "holonomic,diff-drive",
             "--scratch",
             scratch.to_str().unwrap(),
         ],
@@ -263,14 +265,21 @@ fn bench_reports_every_size_and_cleans_up() {
         .filter(|l| l.starts_with("| 20 ") || l.starts_with("| 120 "))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
-    assert_eq!(rows.len(), 2, "{text}");
+    // Each size with each drive, side by side.
+    assert_eq!(rows.len(), 4, "{text}");
+    let drives: Vec<&str> = rows.iter().map(|r| r[3]).collect();
+    assert_eq!(
+        drives,
+        ["holonomic", "diff-drive", "holonomic", "diff-drive"],
+        "{text}"
+    );
     for row in &rows {
         // physics, full and recorded real-time factors, and bytes per robot per frame.
-        for col in [3, 4, 5, 9] {
+        for col in [4, 5, 6, 10] {
             let x: f64 = row[col].parse().unwrap_or_else(|_| panic!("{row:?}"));
             assert!(x.is_finite() && x > 0.0, "{row:?}");
         }
-        let ratio: f64 = row[7].parse().unwrap();
+        let ratio: f64 = row[8].parse().unwrap();
         assert!(ratio.is_finite() && ratio > 0.0, "{row:?}");
     }
     assert_eq!(

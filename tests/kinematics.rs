@@ -298,3 +298,56 @@ fn a_bad_drive_is_rejected_naming_its_field() {
         );
     }
 }
+
+/// Keeps the heading of every observation it is given.
+#[derive(Clone, Default)]
+struct Headings(std::sync::Arc<std::sync::Mutex<Vec<Option<f64>>>>);
+
+impl gamenav::controller::Controller for Headings {
+    fn name(&self) -> &str {
+        "headings"
+    }
+
+    fn decide(
+        &self,
+        obs: &gamenav::controller::Observation,
+        _: &mut dyn rand::RngCore,
+    ) -> gamenav::controller::Decision {
+        self.0.lock().unwrap().push(obs.heading);
+        gamenav::controller::Decision::velocity(gamenav::geom::v2(0.0, 0.0))
+    }
+}
+
+#[test]
+fn a_controller_observes_its_own_heading_with_a_differential_drive_only() {
+    let w = world(
+        "Positions([(0.0, 0.0), (2.0, 0.0)])",
+        "Fixed((0.0, 5.0))",
+        "PerRobot([10.0, -20.0])",
+        false,
+        2,
+    );
+    let seen = Headings::default();
+    Simulation::builder(w)
+        .controller(Box::new(seen.clone()))
+        .run()
+        .unwrap();
+    let got: Vec<Option<f64>> = seen.0.lock().unwrap().clone();
+    assert_eq!(got.len(), 4, "two robots, two steps");
+    for (got, want) in got[..2].iter().zip([10.0_f64, -20.0]) {
+        let got = got.expect("a heading");
+        assert!(
+            (got - want.to_radians()).abs() < 1e-6,
+            "{got} vs {want} deg"
+        );
+    }
+    let holonomic = gamenav::world::load(&common::root().join("worlds/circle.ron")).unwrap();
+    let seen = Headings::default();
+    Simulation::builder(holonomic)
+        .controller(Box::new(seen.clone()))
+        .steps(1)
+        .run()
+        .unwrap();
+    let got = seen.0.lock().unwrap();
+    assert!(!got.is_empty() && got.iter().all(Option::is_none));
+}

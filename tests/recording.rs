@@ -287,3 +287,55 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no gamenav run properties"));
 }
+
+const HEADINGS: &str = r#"
+import sys
+from rerun.experimental import RrdReader
+path = sys.argv[1]
+strips, headings, wheels = 0, [], 0
+for chunk in RrdReader(path).stream():
+    rb = chunk.to_record_batch()
+    if chunk.entity_path == "/world/headings" and not chunk.is_static:
+        col = [n for n in rb.schema.names if n.endswith("LineStrips2D:strips")][0]
+        for row in rb.column(col).to_pylist():
+            if row is not None:
+                assert all(len(s) == 4 for s in row), row
+                strips = max(strips, len(row))
+    if chunk.entity_path == "/robots/robot_2/heading_deg":
+        col = [n for n in rb.schema.names if n.endswith("Scalars:scalars")][0]
+        headings += [v[0] for v in rb.column(col).to_pylist()]
+    if chunk.entity_path.startswith("/robots/robot_2/wheels/"):
+        wheels += rb.num_rows
+print("STRIPS", strips)
+print("HEADINGS", len(headings), min(headings), max(headings))
+print("WHEELS", wheels)
+"#;
+
+/// A differential-drive world's recording draws a heading triangle in every robot and,
+/// with the internals layer, plots each robot's heading and wheel speeds.
+#[test]
+fn a_differential_drive_recording_shows_headings_and_wheels() {
+    let Some(tools) = rerun_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("diff.rrd");
+    let mut world = gamenav::world::load(&root().join("worlds/circle_diff_drive.ron")).unwrap();
+    world.max_steps = 30;
+    let n = world.robot_count();
+    record_world(world, None, &rrd, &mut []).unwrap();
+    let out = tools.python(HEADINGS, [&rrd]);
+    let line = |key: &str| {
+        out.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .unwrap_or_else(|| panic!("{key}: {out}"))
+            .trim()
+            .to_owned()
+    };
+    assert_eq!(line("STRIPS"), n.to_string(), "{out}");
+    let h: Vec<f64> = line("HEADINGS")
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert_eq!(h[0], 30.0, "a heading per frame with decisions: {out}");
+    assert!(h[1] >= -180.0 && h[2] <= 180.0, "{out}");
+    assert_eq!(line("WHEELS"), "60", "two wheels per frame: {out}");
+}

@@ -20,6 +20,10 @@ pub struct Observation {
     pub position: Vec2,
     /// Own velocity, m/s.
     pub velocity: Vec2,
+    /// Own heading, radians from +x, for a differential-drive robot (known exactly, as from
+    /// odometry; `None` for holonomic robots). The drive tracks the velocity target
+    /// whatever the controller does with it (see [`crate::kinematics`]).
+    pub heading: Option<f64>,
     /// Sensed positions of the neighbours within sensing distance.
     pub neighbours: Vec<Vec2>,
     /// Sensed velocities of the same neighbours, in the same order (used by ORCA; the game
@@ -43,6 +47,7 @@ impl Default for Observation {
             sensing_range: f64::INFINITY,
             position: Vec2::zeros(),
             velocity: Vec2::zeros(),
+            heading: None,
             neighbours: Vec::new(),
             neighbour_velocities: Vec::new(),
             obstacles: Vec::new(),

@@ -156,6 +156,7 @@ impl Simulation {
                 w.sensor.range,
                 obs,
             );
+            obs.heading = self.headings.get(i).copied();
             if self.noise > 0.0 {
                 sensing::add_noise(
                     obs,
