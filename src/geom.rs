@@ -22,13 +22,89 @@ pub enum Shape {
         half_extents: Vec2,
         angle: f64,
     },
+    /// A simple polygon, convex or not: its vertices counter-clockwise, the first not
+    /// repeated at the end (validation orders and checks them).
+    Polygon { points: Vec<Vec2> },
+    /// One segment of a wall: the points within `half_thickness` of the segment a-b (a
+    /// capsule, so that the segments of a polyline join without gaps).
+    Wall {
+        a: Vec2,
+        b: Vec2,
+        half_thickness: f64,
+    },
+}
+
+/// `v` in parry's f32 vectors.
+fn pv(v: Vec2) -> parry2d::math::Vector {
+    parry2d::math::Vector::new(v.x as f32, v.y as f32)
+}
+
+/// A parry f32 vector back in f64.
+fn from_pv(v: parry2d::math::Vector) -> Vec2 {
+    v2(v.x as f64, v.y as f64)
+}
+
+/// The nearest boundary point to `p` of a shape parry knows and whether `p` is inside, with
+/// the query made in f32 about `origin` (the shape's own frame, so that f32 rounds at the
+/// shape's scale, not the world's).
+fn project(
+    origin: Vec2,
+    p: Vec2,
+    query: impl FnOnce(parry2d::math::Vector) -> parry2d::query::PointProjection,
+) -> (Vec2, bool) {
+    let proj = query(pv(p - origin));
+    (origin + from_pv(proj.point), proj.is_inside)
 }
 
 impl Shape {
-    /// Centre of the shape.
+    /// The boundary point nearest `p` and whether `p` lies inside, for the shapes parry's
+    /// queries answer (polygons and walls).
+    fn parry_projection(&self, p: Vec2) -> Option<(Vec2, bool)> {
+        use parry2d::query::PointQuery;
+        match self {
+            Shape::Disk { .. } | Shape::Rect { .. } => None,
+            Shape::Polygon { points } => {
+                let origin = points[0];
+                let local: Vec<parry2d::math::Vector> =
+                    points.iter().map(|q| pv(q - origin)).collect();
+                let pl = pv(p - origin);
+                // The nearest point over the edges' segments; inside by the polygon's
+                // winding.
+                let mut best: Option<(f32, parry2d::math::Vector)> = None;
+                for k in 0..local.len() {
+                    let seg = parry2d::shape::Segment::new(local[k], local[(k + 1) % local.len()]);
+                    let q = seg.project_local_point(pl, false).point;
+                    let d = (q - pl).length_squared();
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, q));
+                    }
+                }
+                let (_, q) = best.expect("a polygon has edges");
+                let inside = parry2d::utils::point_in_poly2d(pl, &local);
+                Some((origin + from_pv(q), inside))
+            }
+            Shape::Wall {
+                a,
+                b,
+                half_thickness,
+            } => Some(project(*a, p, |pl| {
+                parry2d::shape::Capsule::new(pv(Vec2::zeros()), pv(b - a), *half_thickness as f32)
+                    .project_local_point(pl, false)
+            })),
+        }
+    }
+}
+
+impl Shape {
+    /// Centre of the shape (a polygon's: the mean of its vertices; a wall segment's: its
+    /// midpoint).
     pub fn center(&self) -> Vec2 {
         match self {
             Shape::Disk { center, .. } | Shape::Rect { center, .. } => *center,
+            Shape::Polygon { points } => {
+                points.iter().fold(Vec2::zeros(), |s, q| s + q) / points.len() as f64
+            }
+            Shape::Wall { a, b, .. } => (a + b) / 2.0,
         }
     }
 
@@ -49,6 +125,11 @@ impl Shape {
                 let outside = v2(q.x.max(0.0), q.y.max(0.0)).norm();
                 let inside = q.x.max(q.y).min(0.0);
                 outside + inside
+            }
+            Shape::Polygon { .. } | Shape::Wall { .. } => {
+                let (q, inside) = self.parry_projection(p).expect("parry answers");
+                let d = (p - q).norm();
+                if inside { -d } else { d }
             }
         }
     }
@@ -87,6 +168,9 @@ impl Shape {
                 };
                 center + rotate(b, *angle)
             }
+            Shape::Polygon { .. } | Shape::Wall { .. } => {
+                self.parry_projection(p).expect("parry answers").0
+            }
         }
     }
 
@@ -105,6 +189,16 @@ impl Shape {
                     .map(|&(x, y)| center + rotate(v2(x, y), *angle))
                     .collect()
             }
+            Shape::Polygon { points } => {
+                let mut v = points.clone();
+                v.push(points[0]);
+                v
+            }
+            Shape::Wall {
+                a,
+                b,
+                half_thickness,
+            } => capsule_outline(*a, *b, *half_thickness, segments, 1.0),
         }
     }
 
@@ -113,6 +207,11 @@ impl Shape {
         let mut s = self.clone();
         match &mut s {
             Shape::Disk { center, .. } | Shape::Rect { center, .. } => *center += offset,
+            Shape::Polygon { points } => points.iter_mut().for_each(|q| *q += offset),
+            Shape::Wall { a, b, .. } => {
+                *a += offset;
+                *b += offset;
+            }
         }
         s
     }
@@ -122,8 +221,38 @@ impl Shape {
         match self {
             Shape::Disk { radius, .. } => *radius,
             Shape::Rect { half_extents, .. } => half_extents.norm(),
+            Shape::Polygon { points } => {
+                let c = self.center();
+                points.iter().map(|q| (q - c).norm()).fold(0.0, f64::max)
+            }
+            Shape::Wall {
+                a,
+                b,
+                half_thickness,
+            } => (b - a).norm() / 2.0 + half_thickness,
         }
     }
+}
+
+/// The closed outline of the capsule a-b of radius r: each end's half circle in `segments`
+/// pieces (at least 2), its vertices at `scale` x r from the end (1 on the capsule; above
+/// 1, a polygon that contains it).
+pub fn capsule_outline(a: Vec2, b: Vec2, r: f64, segments: usize, scale: f64) -> Vec<Vec2> {
+    let d = b - a;
+    let base = d.y.atan2(d.x);
+    let n = segments.max(2);
+    let mut v = Vec::with_capacity(2 * n + 3);
+    for (end, from) in [
+        (b, base - std::f64::consts::FRAC_PI_2),
+        (a, base + std::f64::consts::FRAC_PI_2),
+    ] {
+        for k in 0..=n {
+            let t = from + std::f64::consts::PI * k as f64 / n as f64;
+            v.push(end + v2(t.cos(), t.sin()) * (r * scale));
+        }
+    }
+    v.push(v[0]);
+    v
 }
 
 /// Rotates `v` by `angle` radians counter-clockwise.
@@ -184,5 +313,99 @@ mod tests {
         assert!((d.signed_distance(v2(3.0, 0.0)) - 2.0).abs() < 1e-12);
         assert!((d.signed_distance(v2(0.0, 0.0)) + 1.0).abs() < 1e-12);
         assert!((d.nearest_boundary_point(v2(0.0, 5.0)) - v2(0.0, 1.0)).norm() < 1e-12);
+    }
+
+    /// The distance from p to the segment a-b, in f64.
+    fn segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f64 {
+        let d = b - a;
+        let t = ((p - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+        (p - (a + d * t)).norm()
+    }
+
+    /// Whether p is inside the polygon, by its winding number, in f64.
+    fn winding_inside(p: Vec2, poly: &[Vec2]) -> bool {
+        let mut winding = 0i32;
+        for k in 0..poly.len() {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            let side = (b.x - a.x) * (p.y - a.y) - (p.x - a.x) * (b.y - a.y);
+            if a.y <= p.y && b.y > p.y && side > 0.0 {
+                winding += 1;
+            } else if a.y > p.y && b.y <= p.y && side < 0.0 {
+                winding -= 1;
+            }
+        }
+        winding != 0
+    }
+
+    #[test]
+    fn polygon_and_wall_queries_match_brute_force_on_random_points() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        // An L-shaped room corner (not convex), away from the origin as in a real map.
+        let l: Vec<Vec2> = [
+            (0.0, 0.0),
+            (4.0, 0.0),
+            (4.0, 1.0),
+            (1.0, 1.0),
+            (1.0, 3.0),
+            (0.0, 3.0),
+        ]
+        .iter()
+        .map(|&(x, y)| v2(x + 20.0, y - 7.0))
+        .collect();
+        let polygon = Shape::Polygon { points: l.clone() };
+        let (a, b, h) = (v2(18.0, -9.0), v2(25.0, -4.5), 0.15);
+        let wall = Shape::Wall {
+            a,
+            b,
+            half_thickness: h,
+        };
+        // f32 queries about the shape's own first point: errors of a few micrometres.
+        let tol = 2e-5;
+        let mut inside = [0, 0];
+        for _ in 0..3000 {
+            let p = v2(rng.random_range(16.0..27.0), rng.random_range(-11.0..-2.0));
+            // The polygon: distance to the nearest edge, signed by the winding number.
+            let edges = (0..l.len())
+                .map(|k| segment_distance(p, l[k], l[(k + 1) % l.len()]))
+                .fold(f64::INFINITY, f64::min);
+            let inner = winding_inside(p, &l);
+            let want = if inner { -edges } else { edges };
+            let got = polygon.signed_distance(p);
+            if edges > tol {
+                assert!(
+                    (got - want).abs() < tol,
+                    "polygon at {p:?}: {got} vs {want}"
+                );
+            }
+            let q = polygon.nearest_boundary_point(p);
+            assert!((p - q).norm() - edges < tol, "polygon at {p:?}: {q:?}");
+            inside[0] += inner as usize;
+            // The wall: the capsule around its segment.
+            let want = segment_distance(p, a, b) - h;
+            let got = wall.signed_distance(p);
+            assert!((got - want).abs() < tol, "wall at {p:?}: {got} vs {want}");
+            let q = wall.nearest_boundary_point(p);
+            assert!(
+                (segment_distance(q, a, b) - h).abs() < tol,
+                "wall at {p:?}: {q:?}"
+            );
+            inside[1] += (want < 0.0) as usize;
+        }
+        assert!(
+            inside[0] > 100 && inside[1] > 20,
+            "points inside too: {inside:?}"
+        );
+        // Outlines lie on the boundary.
+        for s in [&polygon, &wall] {
+            for q in s.outline(8) {
+                assert!(s.signed_distance(q).abs() < tol, "{s:?}: {q:?}");
+            }
+            assert!(
+                s.outline(8)
+                    .iter()
+                    .all(|q| (q - s.center()).norm() <= s.bounding_radius() + 1e-9)
+            );
+        }
     }
 }

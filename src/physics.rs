@@ -167,6 +167,22 @@ impl Physics {
                 } => ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32)
                     .translation(to_rapier(*center))
                     .rotation(*angle as f32),
+                // A simple polygon as the convex pieces of its decomposition.
+                Shape::Polygon { points } => {
+                    let vertices: Vec<Vector> = points.iter().map(|q| to_rapier(*q)).collect();
+                    let n = vertices.len() as u32;
+                    let edges: Vec<[u32; 2]> = (0..n).map(|k| [k, (k + 1) % n]).collect();
+                    ColliderBuilder::convex_decomposition(&vertices, &edges)
+                }
+                Shape::Wall {
+                    a,
+                    b,
+                    half_thickness,
+                } => ColliderBuilder::capsule_from_endpoints(
+                    to_rapier(*a),
+                    to_rapier(*b),
+                    *half_thickness as f32,
+                ),
             }
             .friction(0.0)
             .restitution(0.0)

@@ -88,7 +88,20 @@ fn polygon(shape: &Shape) -> Obstacle {
                 .map(g)
                 .collect()
         }
-        Shape::Rect { .. } => shape.outline(4).into_iter().map(g).collect(),
+        Shape::Rect { .. } | Shape::Polygon { .. } => shape.outline(4).into_iter().map(g).collect(),
+        // A wall segment's capsule inside the polygon circumscribing its round ends.
+        Shape::Wall {
+            a,
+            b,
+            half_thickness,
+        } => {
+            let n = POINT_POLYGON_SIDES / 2;
+            let scale = 1.0 / (std::f64::consts::FRAC_PI_2 / n as f64).cos();
+            crate::geom::capsule_outline(*a, *b, *half_thickness, n, scale)
+                .into_iter()
+                .map(g)
+                .collect()
+        }
     };
     // The outlines repeat their first point at the end; dodgy closes the loop itself.
     vertices.pop();

@@ -404,7 +404,7 @@ impl Recorder {
                 &rerun::LineStrips2D::new(
                     areas
                         .iter()
-                        .map(|o| o.outline(4).into_iter().map(p).collect::<Vec<_>>()),
+                        .map(|o| o.outline(8).into_iter().map(p).collect::<Vec<_>>()),
                 )
                 .with_radii([0.06_f32])
                 .with_colors([blue]),

@@ -344,6 +344,11 @@ impl World {
                 .obstacles
                 .iter()
                 .map(|o| {
+                    // Walls and polygons are the map: no instance moves them (and they draw
+                    // nothing from the stream, so the other obstacles' draws stay as before).
+                    if matches!(o, Shape::Polygon { .. } | Shape::Wall { .. }) {
+                        return o.clone();
+                    }
                     let d = v2(
                         sym(&mut rng, r.obstacle_offset.x),
                         sym(&mut rng, r.obstacle_offset.y),
@@ -362,6 +367,7 @@ impl World {
                             half_extents: *half_extents,
                             angle: angle + sym(&mut rng, r.obstacle_rotation),
                         },
+                        Shape::Polygon { .. } | Shape::Wall { .. } => unreachable!("kept above"),
                     }
                 })
                 .collect();
@@ -475,12 +481,24 @@ impl World {
             .iter()
             .filter(|o| matches!(o, Shape::Disk { .. }))
             .count();
+        let polygons = self
+            .obstacles
+            .iter()
+            .filter(|o| matches!(o, Shape::Polygon { .. }))
+            .count();
+        let walls = self
+            .obstacles
+            .iter()
+            .filter(|o| matches!(o, Shape::Wall { .. }))
+            .count();
         let _ = writeln!(
             s,
-            "  obstacles: {} ({} points, {} squares/rectangles)",
+            "  obstacles: {} ({} points, {} squares/rectangles, {} polygons, {} wall segments)",
             self.obstacles.len(),
             disks,
-            self.obstacles.len() - disks
+            self.obstacles.len() - disks - polygons - walls,
+            polygons,
+            walls
         );
         let g = &self.game;
         let _ = writeln!(

@@ -209,6 +209,13 @@ pub enum ObstacleSpec {
         #[serde(default)]
         angle_deg: f64,
     },
+    /// A simple polygon, convex or not: at least 3 vertices in either order, not repeating
+    /// the first at the end, no edge crossing another.
+    Polygon { points: Vec<P2> },
+    /// A wall along a polyline (a room outline with gaps for doors is several walls):
+    /// every point within `thickness / 2` of one of its segments. Each segment is one
+    /// obstacle in sensing, contacts and outputs.
+    Wall { points: Vec<P2>, thickness: f64 },
 }
 
 /// The controller and its parameters (Section III of the paper).

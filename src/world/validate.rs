@@ -221,6 +221,28 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
     for (k, o) in f.obstacles.iter().enumerate() {
         let field = |name: &str| format!("obstacles[{k}].{name}");
         let shape = match o {
+            ObstacleSpec::Polygon { points } => {
+                obstacles.push(polygon(&field("points"), points)?);
+                continue;
+            }
+            ObstacleSpec::Wall { points, thickness } => {
+                let half = positive(&field("thickness"), *thickness)? / 2.0;
+                let ps = vertices(&field("points"), points, 2)?;
+                for (j, w) in ps.windows(2).enumerate() {
+                    if (w[1] - w[0]).norm() < MIN_EDGE {
+                        return bad(
+                            field("points"),
+                            format!("segment {j} from point {j} to {} has zero length", j + 1),
+                        );
+                    }
+                    obstacles.push(Shape::Wall {
+                        a: w[0],
+                        b: w[1],
+                        half_thickness: half,
+                    });
+                }
+                continue;
+            }
             ObstacleSpec::Point { center, radius } => Shape::Disk {
                 center: point(&field("center"), *center)?,
                 radius: positive(&field("radius"), *radius)?,
@@ -468,6 +490,98 @@ fn kinematics(k: &KinematicsSpec, radius: f64) -> Check<Kinematics> {
         reverse: *reverse,
         heading,
     }))
+}
+
+/// The shortest edge or wall segment accepted, m.
+const MIN_EDGE: f64 = 1e-6;
+
+/// The points of a polygon or a wall, at least `min` of them, each finite and within the
+/// world.
+fn vertices(field: &str, points: &[P2], min: usize) -> Check<Vec<Vec2>> {
+    if points.len() < min {
+        return bad(
+            field,
+            format!("{} points: at least {min} are needed", points.len()),
+        );
+    }
+    points
+        .iter()
+        .enumerate()
+        .map(|(k, p)| point(&format!("{field}[{k}]"), *p))
+        .collect()
+}
+
+/// A simple polygon from its vertices, counter-clockwise.
+fn polygon(field: &str, points: &[P2]) -> Check<Shape> {
+    let mut ps = vertices(field, points, 3)?;
+    let n = ps.len();
+    for k in 0..n {
+        if (ps[(k + 1) % n] - ps[k]).norm() < MIN_EDGE {
+            return bad(
+                field,
+                format!("edge {k} from point {k} to {} has zero length", (k + 1) % n),
+            );
+        }
+    }
+    // Edges that are not neighbours must not touch; neighbours meet only at their vertex.
+    for i in 0..n {
+        for j in i + 1..n {
+            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
+            let (a, b) = (ps[i], ps[(i + 1) % n]);
+            let (c, d) = (ps[j], ps[(j + 1) % n]);
+            let crossing = if adjacent {
+                // Folding back along the other edge: both leave their shared vertex the
+                // same way.
+                let (u, w) = if j == i + 1 {
+                    (a - b, d - c)
+                } else {
+                    (b - a, c - d)
+                };
+                let cross = u.x * w.y - u.y * w.x;
+                cross.abs() <= 1e-12 * u.norm() * w.norm() && u.dot(&w) > 0.0
+            } else {
+                segments_touch(a, b, c, d)
+            };
+            if crossing {
+                return bad(
+                    field,
+                    format!("edges {i} and {j} cross: the polygon must be simple"),
+                );
+            }
+        }
+    }
+    let twice_area: f64 = (0..n)
+        .map(|k| {
+            let (p, q) = (ps[k], ps[(k + 1) % n]);
+            p.x * q.y - q.x * p.y
+        })
+        .sum();
+    if twice_area < 0.0 {
+        ps.reverse();
+    }
+    Ok(Shape::Polygon { points: ps })
+}
+
+/// Whether the segments a-b and c-d share a point.
+fn segments_touch(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> bool {
+    let orient = |p: Vec2, q: Vec2, r: Vec2| {
+        let v = (q.x - p.x) * (r.y - p.y) - (q.y - p.y) * (r.x - p.x);
+        if v.abs() <= 1e-12 { 0.0 } else { v.signum() }
+    };
+    let on = |p: Vec2, q: Vec2, r: Vec2| {
+        r.x >= p.x.min(q.x) && r.x <= p.x.max(q.x) && r.y >= p.y.min(q.y) && r.y <= p.y.max(q.y)
+    };
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    (o1 != o2 && o3 != o4)
+        || (o1 == 0.0 && on(a, b, c))
+        || (o2 == 0.0 && on(a, b, d))
+        || (o3 == 0.0 && on(c, d, a))
+        || (o4 == 0.0 && on(c, d, b))
 }
 
 fn non_negative_point(field: &str, p: P2) -> Check<Vec2> {

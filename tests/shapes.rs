@@ -1,0 +1,240 @@
+//! Polygons and walls (issue 21): validation, and robots against them in physics.
+
+mod common;
+
+use std::path::Path;
+
+use gamenav::geom::{Shape, v2};
+use gamenav::sim::{Flow, Frame, Observer, RunInfo, Simulation};
+
+fn world_with(obstacles: &str, start: &str, goal: &str, steps: u64) -> String {
+    format!(
+        r#"
+World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: {steps}),
+    team: (
+        start: {start},
+        radius: 0.25, mass: 5.0, max_speed: 1.0, max_acceleration: 3.0,
+    ),
+    goal: {goal},
+    reach_threshold: 0.2,
+    obstacles: [{obstacles}],
+    controller: (
+        method: "greedy", alpha: 0.1, beta1: 1.0, beta2: 0.0, beta3: 0.0, ideal_distance: 1.5,
+        tau: 0.6, sensing_distance: 3.5,
+    ),
+)
+"#
+    )
+}
+
+fn parse(text: &str) -> Result<gamenav::world::World, String> {
+    gamenav::world::parse(text, Path::new("shapes.ron")).map_err(|e| e.to_string())
+}
+
+#[test]
+fn polygons_and_walls_load_as_shapes() {
+    let w = parse(&world_with(
+        "Polygon(points: [(3.0, 0.0), (3.0, 2.0), (5.0, 2.0), (5.0, 0.0)]), \
+         Wall(points: [(0.0, -2.0), (4.0, -2.0), (4.0, -4.0)], thickness: 0.2)",
+        "Positions([(0.0, 0.0)])",
+        "Fixed((8.0, 0.0))",
+        10,
+    ))
+    .unwrap();
+    assert_eq!(
+        w.obstacles.len(),
+        3,
+        "the polygon and one obstacle per wall segment"
+    );
+    // The polygon was given clockwise: it is kept counter-clockwise.
+    let Shape::Polygon { points } = &w.obstacles[0] else {
+        panic!("{:?}", w.obstacles[0])
+    };
+    let twice_area: f64 = (0..points.len())
+        .map(|k| {
+            let (p, q) = (points[k], points[(k + 1) % points.len()]);
+            p.x * q.y - q.x * p.y
+        })
+        .sum();
+    assert!(
+        (twice_area - 8.0).abs() < 1e-12,
+        "counter-clockwise: {points:?}"
+    );
+    assert!(points.contains(&v2(5.0, 2.0)));
+    assert!(matches!(
+        w.obstacles[2],
+        Shape::Wall { half_thickness, .. } if (half_thickness - 0.1).abs() < 1e-12
+    ));
+    assert!(
+        w.describe().contains("1 polygons, 2 wall segments"),
+        "{}",
+        w.describe()
+    );
+}
+
+#[test]
+fn bad_polygons_and_walls_are_rejected_naming_the_field() {
+    for (obstacle, field, words) in [
+        (
+            "Polygon(points: [(0.0, 3.0), (1.0, 3.0)])",
+            "obstacles[0].points",
+            "at least 3",
+        ),
+        (
+            "Polygon(points: [(2.0, 2.0), (4.0, 4.0), (4.0, 2.0), (2.0, 4.0)])",
+            "obstacles[0].points",
+            "cross",
+        ),
+        (
+            "Polygon(points: [(2.0, 2.0), (4.0, 2.0), (4.0, 2.0), (2.0, 4.0)])",
+            "obstacles[0].points",
+            "zero length",
+        ),
+        (
+            "Polygon(points: [(2.0, 2.0), (4.0, NaN), (2.0, 4.0)])",
+            "obstacles[0].points[1]",
+            "finite",
+        ),
+        (
+            "Wall(points: [(2.0, 2.0)], thickness: 0.2)",
+            "obstacles[0].points",
+            "at least 2",
+        ),
+        (
+            "Wall(points: [(2.0, 2.0), (2.0, 2.0), (3.0, 3.0)], thickness: 0.2)",
+            "obstacles[0].points",
+            "segment 0",
+        ),
+        (
+            "Wall(points: [(2.0, 2.0), (3.0, 3.0)], thickness: 0.0)",
+            "obstacles[0].thickness",
+            "positive",
+        ),
+        (
+            "Wall(points: [(-1.0, 0.1), (1.0, 0.1)], thickness: 0.2)",
+            "team.start",
+            "obstacle 0",
+        ),
+    ] {
+        let err = parse(&world_with(
+            obstacle,
+            "Positions([(0.0, 0.0)])",
+            "Fixed((8.0, 0.0))",
+            10,
+        ))
+        .expect_err(obstacle);
+        assert!(
+            err.contains(field) && err.contains(words),
+            "{obstacle}: {err}"
+        );
+    }
+}
+
+/// Each frame's positions, and how deep any robot was inside an obstacle.
+#[derive(Default)]
+struct Path2 {
+    positions: Vec<Vec<gamenav::geom::Vec2>>,
+    deepest: f64,
+}
+
+impl Observer for Path2 {
+    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
+        let r = run.world.team.radius;
+        for p in f.positions {
+            for o in &run.world.obstacles {
+                self.deepest = self.deepest.max(r - o.signed_distance(*p));
+            }
+        }
+        self.positions.push(f.positions.to_vec());
+        Ok(Flow::Continue)
+    }
+}
+
+/// Straight at the goal at full speed, ignoring every obstacle: only the contacts stop it.
+struct Blind;
+
+impl gamenav::controller::Controller for Blind {
+    fn name(&self) -> &str {
+        "blind"
+    }
+
+    fn decide(
+        &self,
+        obs: &gamenav::controller::Observation,
+        _: &mut dyn rand::RngCore,
+    ) -> gamenav::controller::Decision {
+        let d = obs.goal - obs.position;
+        let v = if d.norm() > 0.05 {
+            d / d.norm()
+        } else {
+            d * 0.0
+        };
+        gamenav::controller::Decision::velocity(v)
+    }
+}
+
+#[test]
+fn a_robot_slides_along_a_wall_and_stops_in_its_corner() {
+    // A wall along y = 1 turning down at x = 4: the goal lies beyond both, up and to the
+    // right, so a robot heading for it blindly is pressed against the first wall, slides
+    // along it and stops in the corner.
+    let text = world_with(
+        "Wall(points: [(-2.0, 1.0), (4.0, 1.0), (4.0, -3.0)], thickness: 0.2)",
+        "Positions([(0.0, 0.0)])",
+        "Fixed((8.0, 5.0))",
+        200,
+    );
+    let w = parse(&text).unwrap();
+    let mut path = Path2::default();
+    Simulation::builder(w)
+        .controller(Box::new(Blind))
+        .observer(&mut path)
+        .run()
+        .unwrap();
+    assert!(
+        path.deepest < common::OVERLAP_TOLERANCE,
+        "a robot went {} m into the wall",
+        path.deepest
+    );
+    let last = path.positions.last().unwrap()[0];
+    // In the corner: the wall's inner faces are 0.1 m from its lines, the robot 0.25 m.
+    assert!(
+        (last.y - (1.0 - 0.35)).abs() < 0.03,
+        "against the first wall: {last:?}"
+    );
+    assert!(
+        (last.x - (4.0 - 0.35)).abs() < 0.03,
+        "and the second: {last:?}"
+    );
+    // It slid: along the wall for most of the way, after meeting it.
+    let met = path
+        .positions
+        .iter()
+        .position(|p| p[0].y > 1.0 - 0.36)
+        .expect("it meets the wall");
+    assert!(
+        path.positions[met][0].x < 2.0,
+        "it met the wall early: {:?}",
+        path.positions[met]
+    );
+}
+
+#[test]
+fn the_game_and_orca_keep_out_of_the_walls_of_the_new_scenarios() {
+    for name in ["doorway", "hallway"] {
+        let w = gamenav::world::load(&common::root().join(format!("worlds/{name}.ron"))).unwrap();
+        for method in [
+            gamenav::controller::Method::Game,
+            gamenav::controller::Method::Orca,
+        ] {
+            let mut path = Path2::default();
+            common::run_method(w.clone(), method, 0.0, Some(400), &mut [&mut path]).unwrap();
+            assert!(
+                path.deepest < common::OVERLAP_TOLERANCE,
+                "{name}, {method}: {} m inside a wall",
+                path.deepest
+            );
+        }
+    }
+}
