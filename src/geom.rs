@@ -32,6 +32,8 @@ pub enum Shape {
         b: Vec2,
         half_thickness: f64,
     },
+    /// An axis-aligned block of a map's occupied cells (see `world::map`).
+    Block { center: Vec2, half_extents: Vec2 },
 }
 
 /// `v` in parry's f32 vectors.
@@ -63,6 +65,12 @@ impl Shape {
         use parry2d::query::PointQuery;
         match self {
             Shape::Disk { .. } | Shape::Rect { .. } => None,
+            Shape::Block {
+                center,
+                half_extents,
+            } => Some(project(*center, p, |pl| {
+                parry2d::shape::Cuboid::new(pv(*half_extents)).project_local_point(pl, false)
+            })),
             Shape::Polygon { points } => {
                 let origin = points[0];
                 let local: Vec<parry2d::math::Vector> =
@@ -100,7 +108,9 @@ impl Shape {
     /// midpoint).
     pub fn center(&self) -> Vec2 {
         match self {
-            Shape::Disk { center, .. } | Shape::Rect { center, .. } => *center,
+            Shape::Disk { center, .. }
+            | Shape::Rect { center, .. }
+            | Shape::Block { center, .. } => *center,
             Shape::Polygon { points } => {
                 points.iter().fold(Vec2::zeros(), |s, q| s + q) / points.len() as f64
             }
@@ -126,7 +136,7 @@ impl Shape {
                 let inside = q.x.max(q.y).min(0.0);
                 outside + inside
             }
-            Shape::Polygon { .. } | Shape::Wall { .. } => {
+            Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. } => {
                 let (q, inside) = self.parry_projection(p).expect("parry answers");
                 let d = (p - q).norm();
                 if inside { -d } else { d }
@@ -168,7 +178,7 @@ impl Shape {
                 };
                 center + rotate(b, *angle)
             }
-            Shape::Polygon { .. } | Shape::Wall { .. } => {
+            Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. } => {
                 self.parry_projection(p).expect("parry answers").0
             }
         }
@@ -194,6 +204,16 @@ impl Shape {
                 v.push(points[0]);
                 v
             }
+            Shape::Block {
+                center,
+                half_extents,
+            } => {
+                let (hx, hy) = (half_extents.x, half_extents.y);
+                [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy)]
+                    .iter()
+                    .map(|&(x, y)| center + v2(x, y))
+                    .collect()
+            }
             Shape::Wall {
                 a,
                 b,
@@ -206,7 +226,9 @@ impl Shape {
     pub fn translated(&self, offset: Vec2) -> Shape {
         let mut s = self.clone();
         match &mut s {
-            Shape::Disk { center, .. } | Shape::Rect { center, .. } => *center += offset,
+            Shape::Disk { center, .. }
+            | Shape::Rect { center, .. }
+            | Shape::Block { center, .. } => *center += offset,
             Shape::Polygon { points } => points.iter_mut().for_each(|q| *q += offset),
             Shape::Wall { a, b, .. } => {
                 *a += offset;
@@ -220,7 +242,9 @@ impl Shape {
     pub fn bounding_radius(&self) -> f64 {
         match self {
             Shape::Disk { radius, .. } => *radius,
-            Shape::Rect { half_extents, .. } => half_extents.norm(),
+            Shape::Rect { half_extents, .. } | Shape::Block { half_extents, .. } => {
+                half_extents.norm()
+            }
             Shape::Polygon { points } => {
                 let c = self.center();
                 points.iter().map(|q| (q - c).norm()).fold(0.0, f64::max)

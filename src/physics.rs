@@ -167,6 +167,11 @@ impl Physics {
                 } => ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32)
                     .translation(to_rapier(*center))
                     .rotation(*angle as f32),
+                Shape::Block {
+                    center,
+                    half_extents,
+                } => ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32)
+                    .translation(to_rapier(*center)),
                 // A simple polygon as the convex pieces of its decomposition.
                 Shape::Polygon { points } => {
                     let vertices: Vec<Vector> = points.iter().map(|q| to_rapier(*q)).collect();

@@ -238,3 +238,118 @@ fn the_game_and_orca_keep_out_of_the_walls_of_the_new_scenarios() {
         }
     }
 }
+
+/// Writes a `width` x `height` greyscale PNG whose pixel (c, r) is `grey(c, r)`.
+fn write_png(path: &Path, width: u32, height: u32, grey: impl Fn(u32, u32) -> u8) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header().unwrap();
+    let data: Vec<u8> = (0..height)
+        .flat_map(|r| (0..width).map(move |c| (c, r)))
+        .map(|(c, r)| grey(c, r))
+        .collect();
+    w.write_image_data(&data).unwrap();
+}
+
+fn map_world(image: &str, extra: &str) -> String {
+    world_with(
+        &format!("Map(image: \"{image}\", resolution: 0.1, origin: (-1.0, -1.0){extra})"),
+        "Positions([(0.0, 0.0)])",
+        "Fixed((2.0, 0.0))",
+        10,
+    )
+}
+
+#[test]
+fn the_committed_map_is_read_back_as_the_same_cells() {
+    let path = common::root().join("worlds/maps/room_map.png");
+    let grid = gamenav::world::map::read(&path, 0.65).unwrap();
+    assert_eq!((grid.width, grid.height), (480, 280));
+    let occupied = grid.occupied.iter().filter(|o| **o).count();
+    assert_eq!(occupied, 10_416);
+    let w = gamenav::world::load(&common::root().join("worlds/room_map.ron")).unwrap();
+    assert!(w.obstacles.iter().all(|o| matches!(o, Shape::Block { .. })));
+    let back = gamenav::world::map::rasterise(&w.obstacles, 480, 280, 0.05, v2(0.0, 0.0));
+    assert_eq!(
+        back, grid,
+        "the world's blocks are the image's occupied cells"
+    );
+}
+
+#[test]
+fn a_map_is_read_relative_to_its_world_file_with_rows_from_the_top() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("maps")).unwrap();
+    // 30 x 20 cells of 0.1 m from (-1, -1): one dark cell in the top row's third column,
+    // a grey one (occupancy 0.5) below the threshold, and a dark block at the bottom right.
+    write_png(&dir.path().join("maps/m.png"), 30, 20, |c, r| {
+        match (c, r) {
+            (2, 0) => 0,
+            (5, 5) => 128,
+            (25..=27, 17..=19) => 10,
+            _ => 255,
+        }
+    });
+    let world = dir.path().join("w.ron");
+    std::fs::write(&world, map_world("maps/m.png", "")).unwrap();
+    let w = gamenav::world::load(&world).unwrap();
+    assert_eq!(w.obstacles.len(), 2, "{:?}", w.obstacles);
+    let top = w
+        .obstacles
+        .iter()
+        .find(|o| o.center().y > 0.0)
+        .expect("the top cell");
+    assert!(
+        (top.center() - v2(-1.0 + 0.25, -1.0 + 1.95)).norm() < 1e-9,
+        "{top:?}"
+    );
+    let corner = w.obstacles.iter().find(|o| o.center().y < 0.0).unwrap();
+    assert!(
+        (corner.center() - v2(-1.0 + 2.65, -1.0 + 0.15)).norm() < 1e-9,
+        "{corner:?}"
+    );
+    // With a threshold below 0.5 the grey cell is occupied too.
+    std::fs::write(&world, map_world("maps/m.png", ", threshold: 0.4")).unwrap();
+    assert_eq!(gamenav::world::load(&world).unwrap().obstacles.len(), 3);
+}
+
+#[test]
+fn bad_maps_exit_2_naming_the_field_and_the_image() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("text.png"), "not an image").unwrap();
+    // 2,100 x 2,000 = 4.2 million cells.
+    write_png(&dir.path().join("huge.png"), 2100, 2000, |_, _| 255);
+    write_png(&dir.path().join("ok.png"), 4, 4, |_, _| 255);
+    for (image, extra, field, words) in [
+        ("missing.png", "", "obstacles[0].image", "missing.png"),
+        ("text.png", "", "obstacles[0].image", "not a PNG"),
+        ("huge.png", "", "obstacles[0].image", "4200000 cells"),
+        (
+            "ok.png",
+            ", threshold: 1.5",
+            "obstacles[0].threshold",
+            "[0, 1)",
+        ),
+    ] {
+        let world = dir.path().join("w.ron");
+        std::fs::write(&world, map_world(image, extra)).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_gamenav"))
+            .arg("check")
+            .arg(&world)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{image}: {err}");
+        assert!(err.contains(field) && err.contains(words), "{image}: {err}");
+    }
+    let world = dir.path().join("w.ron");
+    std::fs::write(
+        &world,
+        map_world("ok.png", "").replace("resolution: 0.1", "resolution: -0.1"),
+    )
+    .unwrap();
+    let err = gamenav::world::load(&world).unwrap_err().to_string();
+    assert!(err.contains("obstacles[0].resolution"), "{err}");
+}

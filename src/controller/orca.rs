@@ -88,7 +88,9 @@ fn polygon(shape: &Shape) -> Obstacle {
                 .map(g)
                 .collect()
         }
-        Shape::Rect { .. } | Shape::Polygon { .. } => shape.outline(4).into_iter().map(g).collect(),
+        Shape::Rect { .. } | Shape::Polygon { .. } | Shape::Block { .. } => {
+            shape.outline(4).into_iter().map(g).collect()
+        }
         // A wall segment's capsule inside the polygon circumscribing its round ends.
         Shape::Wall {
             a,

@@ -1,11 +1,12 @@
 //! World files: loading (RON), validation, and the checked [`World`] everything downstream uses.
 
+pub mod map;
 pub mod schema;
 pub mod set;
 mod validate;
 
-pub use validate::validate;
 use validate::{INSTANCE_ATTEMPTS, check_placement};
+pub use validate::{validate, validate_in};
 
 use std::path::{Path, PathBuf};
 
@@ -198,6 +199,11 @@ pub fn stream_seed(seed: u64, instance: Option<u64>, stream: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The directory of the world file at `path` (map images are read relative to it).
+pub(crate) fn dir_of(path: &Path) -> PathBuf {
+    path.parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
 /// Stream numbers of [`stream_seed`].
 pub mod streams {
     pub const INSTANCE: u64 = 1;
@@ -246,7 +252,7 @@ pub fn parse_with_seed(text: &str, path: &Path, seed: Option<u64>) -> Result<Wor
     if let Some(seed) = seed {
         file.seed = seed;
     }
-    validate(file, &stem(path)).map_err(|(field, message)| WorldError::Invalid {
+    validate_in(file, &stem(path), &dir_of(path)).map_err(|(field, message)| WorldError::Invalid {
         path: path.to_owned(),
         field,
         message,
@@ -346,7 +352,10 @@ impl World {
                 .map(|o| {
                     // Walls and polygons are the map: no instance moves them (and they draw
                     // nothing from the stream, so the other obstacles' draws stay as before).
-                    if matches!(o, Shape::Polygon { .. } | Shape::Wall { .. }) {
+                    if matches!(
+                        o,
+                        Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. }
+                    ) {
                         return o.clone();
                     }
                     let d = v2(
@@ -367,7 +376,9 @@ impl World {
                             half_extents: *half_extents,
                             angle: angle + sym(&mut rng, r.obstacle_rotation),
                         },
-                        Shape::Polygon { .. } | Shape::Wall { .. } => unreachable!("kept above"),
+                        Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. } => {
+                            unreachable!("kept above")
+                        }
                     }
                 })
                 .collect();
@@ -491,14 +502,20 @@ impl World {
             .iter()
             .filter(|o| matches!(o, Shape::Wall { .. }))
             .count();
+        let blocks = self
+            .obstacles
+            .iter()
+            .filter(|o| matches!(o, Shape::Block { .. }))
+            .count();
         let _ = writeln!(
             s,
-            "  obstacles: {} ({} points, {} squares/rectangles, {} polygons, {} wall segments)",
+            "  obstacles: {} ({} points, {} squares/rectangles, {} polygons, {} wall segments, {} map blocks)",
             self.obstacles.len(),
             disks,
-            self.obstacles.len() - disks - polygons - walls,
+            self.obstacles.len() - disks - polygons - walls - blocks,
             polygons,
-            walls
+            walls,
+            blocks
         );
         let g = &self.game;
         let _ = writeln!(

@@ -216,6 +216,21 @@ pub enum ObstacleSpec {
     /// every point within `thickness / 2` of one of its segments. Each segment is one
     /// obstacle in sensing, contacts and outputs.
     Wall { points: Vec<P2>, thickness: f64 },
+    /// An occupancy map, as ROS's map_server reads one: the PNG `image` (a path relative to
+    /// the world file), `resolution` m per pixel, `origin` the world position of the
+    /// image's lower-left corner, and a cell occupied when (255 - grey) / 255 exceeds
+    /// `threshold` (default 0.65). Its occupied cells, merged into blocks, are obstacles.
+    Map {
+        image: String,
+        resolution: f64,
+        origin: P2,
+        #[serde(default = "default_threshold")]
+        threshold: f64,
+    },
+}
+
+fn default_threshold() -> f64 {
+    0.65
 }
 
 /// The controller and its parameters (Section III of the paper).

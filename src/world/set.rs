@@ -8,8 +8,8 @@
 
 use std::path::Path;
 
+use super::WorldError;
 use super::schema::WorldFile;
-use super::{WorldError, validate};
 
 /// Most values one `--set` may take.
 pub const MAX_VALUES: usize = 1000;
@@ -123,11 +123,13 @@ pub fn apply_to_text(text: &str, path: &Path, set: &[(String, f64)]) -> Result<S
     }
     // The file as written must be valid first: its own errors are reported as without
     // --set (and a non-finite value, which the round trip cannot carry, is one).
-    validate(file.clone(), &super::stem(path)).map_err(|(field, message)| WorldError::Invalid {
-        path: path.to_owned(),
-        field,
-        message,
-    })?;
+    super::validate_in(file.clone(), &super::stem(path), &super::dir_of(path)).map_err(
+        |(field, message)| WorldError::Invalid {
+            path: path.to_owned(),
+            field,
+            message,
+        },
+    )?;
     let file = apply(file, set).map_err(|(field, value, message)| WorldError::Setting {
         path: path.to_owned(),
         field,
@@ -136,11 +138,13 @@ pub fn apply_to_text(text: &str, path: &Path, set: &[(String, f64)]) -> Result<S
     })?;
     let changed = ron::ser::to_string_pretty(&file, ron::ser::PrettyConfig::default())
         .expect("a world file serialises as RON");
-    validate(file, &super::stem(path)).map_err(|(field, message)| WorldError::Invalid {
-        path: path.to_owned(),
-        field,
-        message: format!("{message} (with {})", describe(set)),
-    })?;
+    super::validate_in(file, &super::stem(path), &super::dir_of(path)).map_err(
+        |(field, message)| WorldError::Invalid {
+            path: path.to_owned(),
+            field,
+            message: format!("{message} (with {})", describe(set)),
+        },
+    )?;
     Ok(changed)
 }
 

@@ -3,6 +3,8 @@
 
 use crate::controller::Method;
 use crate::controller::game::{ActionRule, GameParams, NeighbourGoals};
+use std::path::Path;
+
 use crate::geom::{Shape, Vec2, v2};
 use crate::kinematics::{DiffDrive, Heading, Kinematics};
 
@@ -78,7 +80,14 @@ fn count(field: &str, n: u64) -> Check<usize> {
 }
 
 /// Turns a parsed world file into a checked world. Errors name the field and the value.
+/// Map images are read relative to the current directory ([`validate_in`] for a world
+/// file's own).
 pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
+    validate_in(f, default_name, Path::new(""))
+}
+
+/// [`validate`], with map images read relative to `dir` (the world file's directory).
+pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World> {
     let s = &f.simulation;
     let physics_dt = positive("simulation.physics_dt", s.physics_dt)?;
     let control_period = positive("simulation.control_period", s.control_period)?;
@@ -223,6 +232,29 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
         let shape = match o {
             ObstacleSpec::Polygon { points } => {
                 obstacles.push(polygon(&field("points"), points)?);
+                continue;
+            }
+            ObstacleSpec::Map {
+                image,
+                resolution,
+                origin,
+                threshold,
+            } => {
+                let resolution = positive(&field("resolution"), *resolution)?;
+                let origin = point(&field("origin"), *origin)?;
+                let threshold = finite(&field("threshold"), *threshold)?;
+                if !(0.0..1.0).contains(&threshold) {
+                    return bad(
+                        field("threshold"),
+                        format!("{threshold}: an occupancy in [0, 1)"),
+                    );
+                }
+                let path = dir.join(image);
+                let grid = super::map::read(&path, threshold)
+                    .map_err(|e| (field("image"), e.to_string()))?;
+                let far = origin + v2(grid.width as f64, grid.height as f64) * resolution;
+                within(&field("resolution"), far)?;
+                obstacles.extend(super::map::blocks(&grid, resolution, origin));
                 continue;
             }
             ObstacleSpec::Wall { points, thickness } => {
