@@ -62,8 +62,7 @@ fn main() {
     let indices: Vec<Option<sensing::ObstacleIndex>> = settings
         .iter()
         .map(|(_, o)| {
-            (o.len() >= sensing::OBSTACLE_INDEX_FROM)
-                .then(|| sensing::ObstacleIndex::new(o, range))
+            (o.len() >= sensing::OBSTACLE_INDEX_FROM).then(|| sensing::ObstacleIndex::new(o, range))
         })
         .collect();
     let sense = |k: usize, p: Vec2, obs: &mut gamenav::controller::Observation| {
