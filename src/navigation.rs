@@ -43,6 +43,26 @@ pub struct NavStats {
     pub deadlock: Option<Deadlock>,
     last_step: u64,
     control_period: f64,
+    /// The steps at which a robot crossed the world's gate line, in order.
+    crossings: Vec<u64>,
+    /// Whether the world has a gate line.
+    gated: bool,
+}
+
+/// Whether the move from p to q crosses the segment a-b: p and q on either side of its
+/// line (q on it counts, p on it does not, so a robot standing on the line crosses once)
+/// and the crossing point within the segment.
+pub fn crosses(p: Vec2, q: Vec2, a: Vec2, b: Vec2) -> bool {
+    let d = b - a;
+    let side = |x: Vec2| d.x * (x.y - a.y) - d.y * (x.x - a.x);
+    let (sp, sq) = (side(p), side(q));
+    if !((sp < 0.0 && sq >= 0.0) || (sp > 0.0 && sq <= 0.0)) {
+        return false;
+    }
+    let t = sp / (sp - sq);
+    let x = p + (q - p) * t;
+    let along = (x - a).dot(&d) / d.norm_squared();
+    (0.0..=1.0).contains(&along)
 }
 
 impl NavStats {
@@ -59,9 +79,16 @@ impl NavStats {
             self.arrival = vec![None; n];
             self.min_separation = f64::INFINITY;
             self.control_period = world.control_period;
+            self.crossings.clear();
+            self.gated = world.gate.is_some();
         } else {
             for (i, p) in f.positions.iter().enumerate() {
                 self.path[i] += (p - self.last[i]).norm();
+                if let Some((a, b)) = world.gate
+                    && crosses(self.last[i], *p, a, b)
+                {
+                    self.crossings.push(f.step);
+                }
             }
         }
         self.last = f.positions.to_vec();
@@ -105,6 +132,22 @@ impl NavStats {
         }
     }
 
+    /// Crossings of the gate line so far (a robot crossing back counts again; none without a
+    /// gate).
+    pub fn gate_crossings(&self) -> Option<u64> {
+        self.gated.then_some(self.crossings.len() as u64)
+    }
+
+    /// Flow rate through the gate, robots per second: (N - 1) / (t_N - t_1) for the N
+    /// crossings at times t_1..t_N, as pedestrian and crowd studies measure a bottleneck's
+    /// flow (none with fewer than two crossings, or at one step).
+    pub fn flow_rate(&self) -> Option<f64> {
+        let (first, last) = (self.crossings.first()?, self.crossings.last()?);
+        (self.crossings.len() >= 2 && last > first).then(|| {
+            (self.crossings.len() - 1) as f64 / ((last - first) as f64 * self.control_period)
+        })
+    }
+
     /// Robots that have arrived.
     pub fn arrived(&self) -> usize {
         self.arrival.iter().filter(|a| a.is_some()).count()
@@ -140,5 +183,26 @@ impl NavStats {
         } else {
             r.iter().sum::<f64>() / r.len() as f64
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::v2;
+
+    #[test]
+    fn a_move_crosses_a_gate_once_and_only_within_it() {
+        let (a, b) = (v2(0.0, -1.0), v2(0.0, 1.0));
+        assert!(crosses(v2(-0.1, 0.0), v2(0.1, 0.0), a, b));
+        assert!(crosses(v2(0.1, 0.5), v2(-0.1, 0.5), a, b), "either way");
+        assert!(
+            !crosses(v2(-0.1, 2.0), v2(0.1, 2.0), a, b),
+            "beside the gate"
+        );
+        assert!(!crosses(v2(-0.3, 0.0), v2(-0.1, 0.0), a, b), "short of it");
+        // Onto the line counts, off it again does not: one crossing.
+        assert!(crosses(v2(-0.1, 0.0), v2(0.0, 0.0), a, b));
+        assert!(!crosses(v2(0.0, 0.0), v2(0.1, 0.0), a, b));
     }
 }

@@ -478,6 +478,16 @@ impl fmt::Display for Summary {
                 "- (no two robots ever within sensing distance)".into()
             }
         )?;
+        if let Some(n) = nav.gate_crossings() {
+            writeln!(
+                f,
+                "gate             {n} crossings, flow rate {}",
+                nav.flow_rate()
+                    .map_or("- (fewer than two crossings)".into(), |r| format!(
+                        "{r:.3} robots/s"
+                    ))
+            )?;
+        }
         match &nav.deadlock {
             Some(d) => writeln!(
                 f,

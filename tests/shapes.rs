@@ -353,3 +353,37 @@ fn bad_maps_exit_2_naming_the_field_and_the_image() {
     let err = gamenav::world::load(&world).unwrap_err().to_string();
     assert!(err.contains("obstacles[0].resolution"), "{err}");
 }
+
+#[test]
+fn the_doorway_measures_the_flow_through_its_door() {
+    let w = gamenav::world::load(&common::root().join("worlds/doorway.ron")).unwrap();
+    assert!(w.gate.is_some());
+    let s = common::run_method(w, gamenav::controller::Method::Orca, 0.0, None, &mut []).unwrap();
+    let nav = &s.stats.nav;
+    // ORCA brings all eight through the door, one way or the other, each once.
+    assert_eq!(nav.gate_crossings(), Some(8), "{s}");
+    let rate = nav.flow_rate().expect("a flow rate");
+    assert!(rate > 0.1 && rate < 10.0, "{rate} robots/s");
+    // Worlds without a gate measure none.
+    let w = gamenav::world::load(&common::root().join("worlds/hallway.ron")).unwrap();
+    let s =
+        common::run_method(w, gamenav::controller::Method::Orca, 0.0, Some(20), &mut []).unwrap();
+    assert_eq!(s.stats.nav.gate_crossings(), None);
+    assert_eq!(s.stats.nav.flow_rate(), None);
+}
+
+#[test]
+fn a_gate_needs_two_distinct_points() {
+    for (gate, words) in [
+        ("[(1.0, 1.0)]", "exactly 2"),
+        ("[(1.0, 1.0), (1.0, 1.0)]", "no length"),
+        ("[(1.0, 1.0), (2.0, 1.0), (3.0, 1.0)]", "exactly 2"),
+    ] {
+        let text = world_with("", "Positions([(0.0, 0.0)])", "Fixed((8.0, 0.0))", 10).replace(
+            "    obstacles: [],",
+            &format!("    obstacles: [],\n    gate: {gate},"),
+        );
+        let err = parse(&text).expect_err(gate);
+        assert!(err.contains("gate") && err.contains(words), "{gate}: {err}");
+    }
+}

@@ -17,7 +17,7 @@ nash_gap_mean,nash_gap_max,zero_gap_share,equilibrium_share,max_infeasibility,\
 estimation_error_mean,estimation_error_max,prediction_error_mean,prediction_error_max,\
 estimation_error_before_contacts,\
 robots_arrived,makespan,mean_time_to_goal,path_length_ratio,min_separation,\
-deadlock_step,deadlocked_robots,timeout";
+deadlock_step,deadlocked_robots,timeout,gate_crossings,flow_rate";
 
 /// One run, as `runs.csv` holds it. Means are over the frames after the initial one;
 /// contacts count contacts that began; `min_nearest_obstacle` is the smallest
@@ -109,6 +109,11 @@ pub struct RunRecord {
     pub deadlocked_robots: u64,
     /// Ran to the step limit without reaching the goal.
     pub timeout: bool,
+    /// Crossings of the world's gate line and the flow rate through it, robots/s (none
+    /// without a gate; the rate also with fewer than two crossings).
+    pub gate_crossings: Option<u64>,
+    #[serde(serialize_with = "super::rows::opt_num")]
+    pub flow_rate: Option<f64>,
 }
 
 impl RunRecord {
@@ -158,6 +163,8 @@ impl RunRecord {
             deadlock_step: None,
             deadlocked_robots: 0,
             timeout: false,
+            gate_crossings: None,
+            flow_rate: None,
         }
     }
 
@@ -215,6 +222,8 @@ impl RunRecord {
             deadlock_step: nav.deadlock.as_ref().map(|d| d.step),
             deadlocked_robots: nav.deadlock.as_ref().map_or(0, |d| d.robots.len() as u64),
             timeout: !reached && s.steps >= max_steps,
+            gate_crossings: nav.gate_crossings(),
+            flow_rate: nav.flow_rate(),
             ..Self::new(world, instance, method, noise)
         }
     }

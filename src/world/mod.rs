@@ -171,6 +171,8 @@ pub struct World {
     pub game: GameParams,
     /// Ranges of randomised instances.
     pub randomize: Randomize,
+    /// The gate line whose crossings are counted ([`crate::navigation`]), if any.
+    pub gate: Option<(Vec2, Vec2)>,
     /// The instance this world is (None: the file as written).
     pub instance: Option<u64>,
 }

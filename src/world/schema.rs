@@ -38,6 +38,10 @@ pub struct WorldFile {
     /// Default: no variation.
     #[serde(default)]
     pub randomize: RandomizeSpec,
+    /// A gate line, `[(x0, y0), (x1, y1)]` (a door, a hallway's cross-section): the robots
+    /// that cross it and the flow rate through it are measured. Default: none (`[]`).
+    #[serde(default)]
+    pub gate: Vec<P2>,
 }
 
 /// Ranges of the randomised instances: each offset is drawn uniformly in [-x, x] x [-y, y].

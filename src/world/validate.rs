@@ -431,6 +431,26 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
     }
     check_placement(&start, radius, &obstacles)?;
 
+    let gate = match f.gate.as_slice() {
+        [] => None,
+        [a, b] => {
+            let (a, b) = (point("gate[0]", *a)?, point("gate[1]", *b)?);
+            if (b - a).norm() < MIN_EDGE {
+                return bad(
+                    "gate",
+                    "the gate's two points are the same: it has no length",
+                );
+            }
+            Some((a, b))
+        }
+        other => {
+            return bad(
+                "gate",
+                format!("{} points: a gate line has exactly 2", other.len()),
+            );
+        }
+    };
+
     let name = if f.name.is_empty() {
         default_name.to_owned()
     } else {
@@ -459,6 +479,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         method,
         game,
         randomize,
+        gate,
         instance: None,
     })
 }
