@@ -46,13 +46,9 @@ fn every_corpus_file_is_rejected_cleanly_by_check() {
     }
 }
 
-fn parse_never_panics(text: &str, what: &str) -> bool {
-    parse_at_never_panics(text, what, Path::new("x.ron"))
-}
-
-/// [`parse_never_panics`] of text that comes from the file `path` (a map image it names is
-/// read relative to it).
-fn parse_at_never_panics(text: &str, what: &str, path: &Path) -> bool {
+/// Whether the loader accepts `text`, which comes from the file `path` (a map image it names
+/// is read relative to it); a panic fails the test, naming `what`.
+fn parse_never_panics(text: &str, what: &str, path: &Path) -> bool {
     let r = std::panic::catch_unwind(|| gamenav::world::parse(text, path).is_ok());
     match r {
         Ok(ok) => ok,
@@ -70,8 +66,7 @@ fn every_truncation_of_every_world_is_a_clean_error() {
             let Ok(prefix) = std::str::from_utf8(&bytes[..cut]) else {
                 continue;
             };
-            let ok =
-                parse_at_never_panics(prefix, &format!("{} cut at {cut}", path.display()), &path);
+            let ok = parse_never_panics(prefix, &format!("{} cut at {cut}", path.display()), &path);
             // Only the whole file (perhaps less its trailing comments and spaces) is a world.
             assert!(
                 !ok || prefix.trim_end().ends_with(')'),
@@ -81,7 +76,7 @@ fn every_truncation_of_every_world_is_a_clean_error() {
             cases += 1;
         }
         assert!(cases > 100);
-        assert!(parse_at_never_panics(&text, "the whole file", &path));
+        assert!(parse_never_panics(&text, "the whole file", &path));
     }
 }
 
@@ -140,7 +135,7 @@ fn random_mutations_never_panic() {
                     }
                 }
             }
-            if parse_at_never_panics(&t, "a mutation", &path) {
+            if parse_never_panics(&t, "a mutation", &path) {
                 accepted += 1;
             }
         }
