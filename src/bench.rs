@@ -321,16 +321,14 @@ pub fn run(
 ) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
     for &n in robots {
+        let swarm = swarm_world(n)?;
+        let worlds: Vec<World> = drives.iter().map(|d| d.apply(swarm.clone())).collect();
         for &method in methods {
-            let mut per_drive = Vec::new();
+            let mut per_drive: Vec<Tally> = drives.iter().map(|_| Tally::default()).collect();
             for r in 0..repeats {
-                for (k, &drive) in drives.iter().enumerate() {
-                    if per_drive.len() <= k {
-                        per_drive.push(Tally::default());
-                    }
-                    let world = drive.apply(swarm_world(n)?);
-                    per_drive[k].repeat(
-                        &world, n, method, drive, r, repeats, seconds, scratch, progress,
+                for ((tally, world), &drive) in per_drive.iter_mut().zip(&worlds).zip(drives) {
+                    tally.repeat(
+                        world, n, method, drive, r, repeats, seconds, scratch, progress,
                     )?;
                 }
             }

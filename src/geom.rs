@@ -144,6 +144,16 @@ impl Shape {
         }
     }
 
+    /// The boundary point a range sensor at `p` returns, if the shape lies within `range`
+    /// of it: [`Shape::nearest_boundary_point`] where [`Shape::signed_distance`] is at most
+    /// `range`, with one projection for the shapes parry answers.
+    pub fn sensed_point(&self, p: Vec2, range: f64) -> Option<Vec2> {
+        match self.parry_projection(p) {
+            None => (self.signed_distance(p) <= range).then(|| self.nearest_boundary_point(p)),
+            Some((q, inside)) => (inside || (p - q).norm() <= range).then_some(q),
+        }
+    }
+
     /// The point of the shape's boundary nearest to `p`: what a range sensor at `p` returns.
     pub fn nearest_boundary_point(&self, p: Vec2) -> Vec2 {
         match self {
@@ -192,13 +202,7 @@ impl Shape {
                 center,
                 half_extents,
                 angle,
-            } => {
-                let (hx, hy) = (half_extents.x, half_extents.y);
-                [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy)]
-                    .iter()
-                    .map(|&(x, y)| center + rotate(v2(x, y), *angle))
-                    .collect()
-            }
+            } => rect_outline(*center, *half_extents, *angle),
             Shape::Polygon { points } => {
                 let mut v = points.clone();
                 v.push(points[0]);
@@ -207,13 +211,7 @@ impl Shape {
             Shape::Block {
                 center,
                 half_extents,
-            } => {
-                let (hx, hy) = (half_extents.x, half_extents.y);
-                [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy)]
-                    .iter()
-                    .map(|&(x, y)| center + v2(x, y))
-                    .collect()
-            }
+            } => rect_outline(*center, *half_extents, 0.0),
             Shape::Wall {
                 a,
                 b,
@@ -256,6 +254,15 @@ impl Shape {
             } => (b - a).norm() / 2.0 + half_thickness,
         }
     }
+}
+
+/// The closed outline of the rectangle of `half_extents` about `center`, rotated by `angle`.
+fn rect_outline(center: Vec2, half_extents: Vec2, angle: f64) -> Vec<Vec2> {
+    let (hx, hy) = (half_extents.x, half_extents.y);
+    [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy)]
+        .iter()
+        .map(|&(x, y)| center + rotate(v2(x, y), angle))
+        .collect()
 }
 
 /// The closed outline of the capsule a-b of radius r: each end's half circle in `segments`

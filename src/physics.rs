@@ -1,7 +1,8 @@
 //! The one module that owns rapier: bodies, colliders, actuation, stepping, contacts.
 //!
 //! Robots are dynamic rigid bodies with ball colliders; obstacles are fixed colliders (balls
-//! for point obstacles, cuboids for squares and rectangles); there is no gravity.
+//! for point obstacles, cuboids for squares, rectangles and map blocks, a polygon's convex
+//! decomposition, a capsule per wall segment); there is no gravity.
 //!
 //! - **Holonomic robots** have their rotation locked. A robot's velocity target is tracked
 //!   by a bounded actuator: every physics step it applies the force that would close the

@@ -348,8 +348,8 @@ pub fn observe_into(
     obs.obstacles.clear();
     obs.obstacle_shapes.clear();
     let mut sense = |o: &Shape| {
-        if o.signed_distance(p) <= sensing_distance {
-            obs.obstacles.push(o.nearest_boundary_point(p));
+        if let Some(q) = o.sensed_point(p, sensing_distance) {
+            obs.obstacles.push(q);
             obs.obstacle_shapes.push(o.clone());
         }
     };

@@ -206,29 +206,6 @@ fn headings_start_towards_the_goal_by_default() {
     }
 }
 
-/// Straight at the goal at full speed, ignoring everything else.
-struct Blind;
-
-impl gamenav::controller::Controller for Blind {
-    fn name(&self) -> &str {
-        "blind"
-    }
-
-    fn decide(
-        &self,
-        obs: &gamenav::controller::Observation,
-        _: &mut dyn rand::RngCore,
-    ) -> gamenav::controller::Decision {
-        let d = obs.goal - obs.position;
-        let v = if d.norm() > 0.05 {
-            d / d.norm() * 0.8
-        } else {
-            d * 0.0
-        };
-        gamenav::controller::Decision::velocity(v)
-    }
-}
-
 #[test]
 fn a_contact_can_shove_a_robot_sideways() {
     // Robot 0 drives along +x through robot 1's place; robot 1 faces +y and wants to stay,
@@ -242,7 +219,7 @@ fn a_contact_can_shove_a_robot_sideways() {
     );
     let mut t = Track::default();
     Simulation::builder(w)
-        .controller(Box::new(Blind))
+        .controller(Box::new(common::Blind { speed: 0.8 }))
         .observer(&mut t)
         .run()
         .unwrap();

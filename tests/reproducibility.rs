@@ -190,6 +190,25 @@ fn schedule_hash(w: &World, method: Method, noise: f64, schedule: Schedule) -> (
     (h.h.finish(), h.frames)
 }
 
+/// [`schedule_hash`] on the pool schedule (physics beside the games) in a rayon pool of
+/// `threads` threads.
+fn pool_hash(w: &World, method: Method, noise: f64, threads: usize) -> (u64, u64) {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| {
+            schedule_hash(
+                w,
+                method,
+                noise,
+                Schedule::Pool {
+                    physics_beside: true,
+                },
+            )
+        })
+}
+
 /// The schedules' contract: every way of sharing a step between threads gives the same
 /// frames (positions, velocities, targets, metrics, contacts), bit for bit, for any number
 /// of rayon threads, to the step limit and to a goal.
@@ -211,20 +230,7 @@ fn every_schedule_gives_the_same_frames() {
                 );
             }
             for threads in [1, 2, 4] {
-                let in_pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .unwrap()
-                    .install(|| {
-                        schedule_hash(
-                            &w,
-                            method,
-                            noise,
-                            Schedule::Pool {
-                                physics_beside: true,
-                            },
-                        )
-                    });
+                let in_pool = pool_hash(&w, method, noise, threads);
                 assert_eq!(reference, in_pool, "{method}, {threads} threads");
             }
             if !stop {
@@ -263,20 +269,7 @@ fn differential_drive_gives_the_same_frames_on_every_schedule_and_thread_count()
             );
         }
         for threads in [1, 2] {
-            let in_pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| {
-                    schedule_hash(
-                        &w,
-                        method,
-                        noise,
-                        Schedule::Pool {
-                            physics_beside: true,
-                        },
-                    )
-                });
+            let in_pool = pool_hash(&w, method, noise, threads);
             assert_eq!(reference, in_pool, "{method}, {threads} threads");
         }
         let twice: Vec<(u64, u64)> = std::thread::scope(|s| {

@@ -151,29 +151,6 @@ impl Observer for Path2 {
     }
 }
 
-/// Straight at the goal at full speed, ignoring every obstacle: only the contacts stop it.
-struct Blind;
-
-impl gamenav::controller::Controller for Blind {
-    fn name(&self) -> &str {
-        "blind"
-    }
-
-    fn decide(
-        &self,
-        obs: &gamenav::controller::Observation,
-        _: &mut dyn rand::RngCore,
-    ) -> gamenav::controller::Decision {
-        let d = obs.goal - obs.position;
-        let v = if d.norm() > 0.05 {
-            d / d.norm()
-        } else {
-            d * 0.0
-        };
-        gamenav::controller::Decision::velocity(v)
-    }
-}
-
 #[test]
 fn a_robot_slides_along_a_wall_and_stops_in_its_corner() {
     // A wall along y = 1 turning down at x = 4: the goal lies beyond both, up and to the
@@ -188,7 +165,7 @@ fn a_robot_slides_along_a_wall_and_stops_in_its_corner() {
     let w = parse(&text).unwrap();
     let mut path = Path2::default();
     Simulation::builder(w)
-        .controller(Box::new(Blind))
+        .controller(Box::new(common::Blind { speed: 1.0 }))
         .observer(&mut path)
         .run()
         .unwrap();

@@ -352,34 +352,34 @@ impl World {
                 .obstacles
                 .iter()
                 .map(|o| {
-                    // Walls and polygons are the map: no instance moves them (and they draw
-                    // nothing from the stream, so the other obstacles' draws stay as before).
-                    if matches!(
-                        o,
-                        Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. }
-                    ) {
-                        return o.clone();
-                    }
-                    let d = v2(
-                        sym(&mut rng, r.obstacle_offset.x),
-                        sym(&mut rng, r.obstacle_offset.y),
-                    );
+                    let mut offset = || {
+                        v2(
+                            sym(&mut rng, r.obstacle_offset.x),
+                            sym(&mut rng, r.obstacle_offset.y),
+                        )
+                    };
                     match o {
                         Shape::Disk { center, radius } => Shape::Disk {
-                            center: center + d,
+                            center: center + offset(),
                             radius: *radius,
                         },
                         Shape::Rect {
                             center,
                             half_extents,
                             angle,
-                        } => Shape::Rect {
-                            center: center + d,
-                            half_extents: *half_extents,
-                            angle: angle + sym(&mut rng, r.obstacle_rotation),
-                        },
+                        } => {
+                            let center = center + offset();
+                            Shape::Rect {
+                                center,
+                                half_extents: *half_extents,
+                                angle: angle + sym(&mut rng, r.obstacle_rotation),
+                            }
+                        }
+                        // Walls, polygons and maps are the map: no instance moves them (and
+                        // they draw nothing from the stream, so the other obstacles' draws
+                        // stay as before).
                         Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. } => {
-                            unreachable!("kept above")
+                            o.clone()
                         }
                     }
                 })
@@ -489,35 +489,22 @@ impl World {
             }
         }
         let _ = writeln!(s, "  reach threshold T: {} m", self.reach_threshold);
-        let disks = self
-            .obstacles
-            .iter()
-            .filter(|o| matches!(o, Shape::Disk { .. }))
-            .count();
-        let polygons = self
-            .obstacles
-            .iter()
-            .filter(|o| matches!(o, Shape::Polygon { .. }))
-            .count();
-        let walls = self
-            .obstacles
-            .iter()
-            .filter(|o| matches!(o, Shape::Wall { .. }))
-            .count();
-        let blocks = self
-            .obstacles
-            .iter()
-            .filter(|o| matches!(o, Shape::Block { .. }))
-            .count();
+        // Points, squares and rectangles, polygons, wall segments, map blocks.
+        let mut kinds = [0usize; 5];
+        for o in &self.obstacles {
+            kinds[match o {
+                Shape::Disk { .. } => 0,
+                Shape::Rect { .. } => 1,
+                Shape::Polygon { .. } => 2,
+                Shape::Wall { .. } => 3,
+                Shape::Block { .. } => 4,
+            }] += 1;
+        }
+        let [disks, rects, polygons, walls, blocks] = kinds;
         let _ = writeln!(
             s,
-            "  obstacles: {} ({} points, {} squares/rectangles, {} polygons, {} wall segments, {} map blocks)",
+            "  obstacles: {} ({disks} points, {rects} squares/rectangles, {polygons} polygons, {walls} wall segments, {blocks} map blocks)",
             self.obstacles.len(),
-            disks,
-            self.obstacles.len() - disks - polygons - walls - blocks,
-            polygons,
-            walls,
-            blocks
         );
         let g = &self.game;
         let _ = writeln!(

@@ -23,6 +23,32 @@ pub fn world_files() -> Vec<PathBuf> {
     v
 }
 
+/// Straight at the goal at `speed` m/s, ignoring every robot and obstacle (stopping within
+/// 5 cm of it): only the contacts stop it.
+pub struct Blind {
+    pub speed: f64,
+}
+
+impl gamenav::controller::Controller for Blind {
+    fn name(&self) -> &str {
+        "blind"
+    }
+
+    fn decide(
+        &self,
+        obs: &gamenav::controller::Observation,
+        _: &mut dyn rand::RngCore,
+    ) -> gamenav::controller::Decision {
+        let d = obs.goal - obs.position;
+        let v = if d.norm() > 0.05 {
+            d / d.norm() * self.speed
+        } else {
+            d * 0.0
+        };
+        gamenav::controller::Decision::velocity(v)
+    }
+}
+
 /// Checks the physical invariants at every frame and counts the frames it saw.
 #[derive(Default)]
 pub struct Invariants {
