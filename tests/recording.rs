@@ -339,3 +339,68 @@ fn a_differential_drive_recording_shows_headings_and_wheels() {
     assert!(h[1] >= -180.0 && h[2] <= 180.0, "{out}");
     assert_eq!(line("WHEELS"), "60", "two wheels per frame: {out}");
 }
+
+const MAP_IMAGE: &str = r#"
+import sys
+from rerun.experimental import RrdReader
+path, out = sys.argv[1], sys.argv[2]
+images, outlines = 0, 0
+for chunk in RrdReader(path).stream():
+    rb = chunk.to_record_batch()
+    if chunk.entity_path == "/world/obstacles/maps/0":
+        for name in rb.schema.names:
+            if name.endswith("EncodedImage:blob"):
+                blob = rb.column(name).to_pylist()[0]
+                open(out, "wb").write(bytes(blob[0] if isinstance(blob[0], list) else blob))
+                images += 1
+            if name.endswith("Transform3D:translation") or name.endswith("Transform3D:scale"):
+                print(name.split(":")[-1].upper(), *rb.column(name).to_pylist()[0])
+    if chunk.entity_path == "/world/obstacles/areas":
+        outlines += 1
+print("IMAGES", images)
+print("OUTLINES", outlines)
+"#;
+
+/// A map world's recording draws the map as its own image of filled cells, placed where
+/// the cells are: the image's opaque pixels are the map's occupied cells.
+#[test]
+fn a_map_is_drawn_as_its_filled_cells() {
+    let Some(tools) = rerun_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("map.rrd");
+    let png_out = dir.path().join("map.png");
+    let world = gamenav::world::load(&root().join("worlds/room_map.ron")).unwrap();
+    record_world(world, Some(3), &rrd, &mut []).unwrap();
+    let out = tools.python(MAP_IMAGE, [rrd.as_os_str(), png_out.as_os_str()]);
+    let line = |key: &str| {
+        out.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .unwrap_or_else(|| panic!("{key}: {out}"))
+            .trim()
+            .to_owned()
+    };
+    assert_eq!(line("IMAGES"), "1", "{out}");
+    // Only blocks in this world: no outlines.
+    assert_eq!(line("OUTLINES"), "0", "{out}");
+    // Pixel (u, v) at x = u 0.05, y = 14 - v 0.05 (280 rows of 0.05 m from the origin).
+    assert_eq!(line("TRANSLATION"), "[0.0, 14.0, 0.0]", "{out}");
+    assert_eq!(
+        line("SCALE"),
+        "[0.05000000074505806, -0.05000000074505806, 1.0]",
+        "{out}"
+    );
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(&png_out).unwrap(),
+    ));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0u8; reader.output_buffer_size().unwrap()];
+    let frame = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((frame.width, frame.height), (480, 280));
+    assert_eq!(frame.color_type, png::ColorType::Rgba);
+    let drawn: Vec<bool> = buf.chunks(4).map(|p| p[3] > 0).collect();
+    let grid = gamenav::world::map::read(&root().join("worlds/maps/room_map.png"), 0.65).unwrap();
+    assert_eq!(
+        drawn, grid.occupied,
+        "the drawn cells are the occupied ones"
+    );
+}

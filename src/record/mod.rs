@@ -385,9 +385,11 @@ impl Recorder {
             .with_radii([0.02_f32])
             .with_colors([rerun::Color::from_rgb(70, 70, 70)]),
         )?;
+        // A map's blocks are drawn as its filled cells (below), not as outlines.
         let (disks, areas): (Vec<&Shape>, Vec<&Shape>) = world
             .obstacles
             .iter()
+            .filter(|o| !matches!(o, Shape::Block { .. }))
             .partition(|o| matches!(o, Shape::Disk { .. }));
         let blue = rerun::Color::from_rgb(40, 90, 200);
         if !disks.is_empty() {
@@ -408,6 +410,24 @@ impl Recorder {
                 )
                 .with_radii([0.06_f32])
                 .with_colors([blue]),
+            )?;
+        }
+        for (k, layer) in world.maps.iter().enumerate() {
+            // The image's pixel (u, v) at x = origin.x + u r, y = origin.y + (h - v) r.
+            let (r, h) = (layer.resolution, layer.grid.height as f64);
+            let path = format!("world/obstacles/maps/{k}");
+            rec.log_static(
+                path.as_str(),
+                &rerun::Transform3D::from_translation_scale(
+                    [layer.origin.x as f32, (layer.origin.y + h * r) as f32, 0.0],
+                    rerun::Scale3D::from([r as f32, -r as f32, 1.0]),
+                ),
+            )?;
+            rec.log_static(
+                path.as_str(),
+                &rerun::EncodedImage::from_file_contents(layer.overlay_png([40, 90, 200, 255]))
+                    .with_media_type(rerun::MediaType::PNG)
+                    .with_draw_order(-10.0),
             )?;
         }
         rec.log_static(

@@ -27,6 +27,40 @@ pub struct Grid {
     pub occupied: Vec<bool>,
 }
 
+/// A map as a world holds it for drawing: its cells and where they lie.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layer {
+    pub grid: Grid,
+    /// Metres per cell.
+    pub resolution: f64,
+    /// The lower-left corner of the image's bottom-left cell.
+    pub origin: Vec2,
+}
+
+impl Layer {
+    /// The occupied cells as a PNG image, the map's own size and orientation: occupied
+    /// cells in `rgba`, free cells transparent.
+    pub fn overlay_png(&self, rgba: [u8; 4]) -> Vec<u8> {
+        let mut pixels = Vec::with_capacity(self.grid.occupied.len() * 4);
+        for &o in &self.grid.occupied {
+            pixels.extend_from_slice(if o { &rgba } else { &[0, 0, 0, 0] });
+        }
+        let mut out = Vec::new();
+        let mut encoder =
+            png::Encoder::new(&mut out, self.grid.width as u32, self.grid.height as u32);
+        encoder.set_color(png::ColorType::Rgba);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder
+            .write_header()
+            .expect("a PNG header into memory cannot fail");
+        writer
+            .write_image_data(&pixels)
+            .expect("the pixels match the header");
+        writer.finish().expect("a PNG into memory cannot fail");
+        out
+    }
+}
+
 /// Why a map could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {

@@ -164,6 +164,9 @@ pub struct World {
     pub goal: Goal,
     pub reach_threshold: f64,
     pub obstacles: Vec<Shape>,
+    /// The occupancy maps whose blocks are among `obstacles`, for drawing (shared: a map
+    /// can hold millions of cells, and every instance of a world has the same maps).
+    pub maps: Vec<std::sync::Arc<map::Layer>>,
     /// The robots' sensor (the world file's `controller.sensing_distance`).
     pub sensor: Sensor,
     /// The method the world names (the command line may replace it).

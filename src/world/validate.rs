@@ -227,6 +227,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
     let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
 
     let mut obstacles = Vec::with_capacity(f.obstacles.len());
+    let mut maps = Vec::new();
     for (k, o) in f.obstacles.iter().enumerate() {
         let field = |name: &str| format!("obstacles[{k}].{name}");
         let shape = match o {
@@ -255,6 +256,11 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
                 let far = origin + v2(grid.width as f64, grid.height as f64) * resolution;
                 within(&field("resolution"), far)?;
                 obstacles.extend(super::map::blocks(&grid, resolution, origin));
+                maps.push(std::sync::Arc::new(super::map::Layer {
+                    grid,
+                    resolution,
+                    origin,
+                }));
                 continue;
             }
             ObstacleSpec::Wall { points, thickness } => {
@@ -475,6 +481,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         goal,
         reach_threshold,
         obstacles,
+        maps,
         sensor,
         method,
         game,
