@@ -1,21 +1,136 @@
-//! What sensing costs on a map world: `cargo bench --bench sensing` senses the obstacles of
-//! `worlds/room_map.ron` (a 480 x 280 occupancy image, 10,416 occupied cells) from 2,000
-//! free positions across the floor, three ways side by side, alternated over 15 rounds:
-//! the map's merged blocks (parry's queries, as the world loads them), the same blocks as
-//! hand-written rectangles, and every occupied cell as its own rectangle (through the
-//! obstacle grid). It prints the median and fastest round of each, in nanoseconds per
-//! robot-observation, and checks that the first two sense the same points. Under
-//! `cargo test` (no `--bench` argument) it makes one short round, as a check that it runs.
+//! What sensing the fixed obstacles costs: `cargo bench --bench sensing`.
+//!
+//! 1. On `worlds/room_map.ron` (a 480 x 280 occupancy image, 10,416 occupied cells), from
+//!    2,000 free positions across the floor: the map's 14 merged blocks, the same blocks as
+//!    rectangles, and every occupied cell as its own rectangle, each through sensing's
+//!    `observe_into` as a run calls it (the obstacle index from
+//!    `sensing::OBSTACLE_INDEX_FROM` obstacles on).
+//! 2. The obstacle lookups side by side on the same obstacles and positions: every obstacle
+//!    checked; the uniform grid sensing used until 2026-12-18 (kept here as the reference:
+//!    cells of the sensing distance, each listing every obstacle whose bounding disk grown
+//!    by that distance touches it); and sensing's index now, `sensing::ObstacleIndex`
+//!    (parry's BVH over the obstacles' bounding boxes). On the map, on `intersection.ron`'s 8 wall segments, `dynamic_goal.ron`'s
+//!    10 and `obstacle_field.ron`'s 20 obstacles, `swarm_10k.ron`'s 50, and 400 long walls
+//!    at random angles. Each lookup must sense the same points in the same order as checking
+//!    every obstacle (asserted).
+//!
+//! Alternated over 15 rounds; prints the median and the fastest round, in nanoseconds per
+//! robot-observation. Under `cargo test` (no `--bench` argument) it makes one short round,
+//! as a check that it runs and that the lookups agree.
 
 use gamenav::geom::{Shape, Vec2, v2};
 use gamenav::sensing;
 use rand::{Rng, SeedableRng};
 
+/// The uniform grid sensing used before parry's BVH (until 2026-12-18), the reference the
+/// index is measured against: cells of the sensing distance, each listing every obstacle
+/// whose bounding disk grown by that distance touches it.
+struct Grid {
+    cell: f64,
+    cells: std::collections::HashMap<(i64, i64), Vec<u32>>,
+}
+
+impl Grid {
+    fn new(obstacles: &[Shape], sensing_distance: f64) -> Self {
+        let cell = sensing_distance.max(1e-3);
+        let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>> = Default::default();
+        for (k, o) in obstacles.iter().enumerate() {
+            let r = o.bounding_radius() + sensing_distance;
+            let c = o.center();
+            let f = |x: f64| (x / cell).floor() as i64;
+            for cx in f(c.x - r)..=f(c.x + r) {
+                for cy in f(c.y - r)..=f(c.y + r) {
+                    cells.entry((cx, cy)).or_default().push(k as u32);
+                }
+            }
+        }
+        Self { cell, cells }
+    }
+
+    fn candidates(&self, p: Vec2) -> &[u32] {
+        let key = (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        );
+        self.cells.get(&key).map_or(&[], |v| v.as_slice())
+    }
+}
+
+/// A set of obstacles, positions to sense them from, and the lookups over them.
+struct Case {
+    name: String,
+    obstacles: Vec<Shape>,
+    points: Vec<Vec2>,
+    range: f64,
+    grid: Grid,
+    index: sensing::ObstacleIndex,
+}
+
+impl Case {
+    fn new(name: &str, obstacles: Vec<Shape>, range: f64, radius: f64, seed: u64) -> Self {
+        let (mut lo, mut hi) = (v2(f64::MAX, f64::MAX), v2(f64::MIN, f64::MIN));
+        for o in &obstacles {
+            let (a, b) = o.aabb();
+            lo = lo.inf(&a);
+            hi = hi.sup(&b);
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut points = Vec::new();
+        while points.len() < 2000 {
+            let p = v2(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
+            if obstacles.iter().all(|o| o.signed_distance(p) > radius) {
+                points.push(p);
+            }
+        }
+        Self {
+            name: name.into(),
+            grid: Grid::new(&obstacles, range),
+            index: sensing::ObstacleIndex::new(&obstacles, range),
+            obstacles,
+            points,
+            range,
+        }
+    }
+
+    /// The points sensed from `p` into `out`: lookup 0 checks every obstacle, 1 the grid
+    /// sensing used before, 2 sensing's index (parry's BVH).
+    fn sense(&self, how: usize, p: Vec2, out: &mut Vec<Vec2>) {
+        out.clear();
+        let mut sense = |s: &Shape| {
+            if let Some(q) = s.sensed_point(p, self.range) {
+                out.push(q);
+            }
+        };
+        match how {
+            0 => self.obstacles.iter().for_each(sense),
+            1 => self
+                .grid
+                .candidates(p)
+                .iter()
+                .for_each(|&k| sense(&self.obstacles[k as usize])),
+            _ => self
+                .index
+                .candidates(p)
+                .into_iter()
+                .for_each(|k| sense(&self.obstacles[k as usize])),
+        }
+    }
+}
+
+/// Median and fastest of `t`.
+fn stats(t: &[f64]) -> (f64, f64) {
+    let mut t = t.to_vec();
+    t.sort_by(f64::total_cmp);
+    (t[t.len() / 2], t[0])
+}
+
 fn main() {
     let timing = std::env::args().any(|a| a == "--bench");
-    let (rounds, repeats) = if timing { (15, 20) } else { (1, 1) };
+    let (rounds, repeats) = if timing { (15, 10) } else { (1, 1) };
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let w = gamenav::world::load(&root.join("worlds/room_map.ron")).expect("room_map.ron");
+    let load = |name: &str| gamenav::world::load(&root.join("worlds").join(name)).expect(name);
+    let w = load("room_map.ron");
+    let range = w.sensor.range;
     let blocks = w.obstacles.clone();
     let rects: Vec<Shape> = blocks
         .iter()
@@ -45,27 +160,22 @@ fn main() {
             angle: 0.0,
         })
         .collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let mut points: Vec<Vec2> = Vec::new();
-    while points.len() < 2000 {
-        let p = v2(rng.random_range(0.3..23.7), rng.random_range(0.3..13.7));
-        if blocks.iter().all(|o| o.signed_distance(p) > w.team.radius) {
-            points.push(p);
-        }
-    }
-    let range = w.sensor.range;
+
+    // 1. Sensing as a run does it, on the map world.
     let settings: [(&str, &[Shape]); 3] = [
-        ("map blocks (parry)", &blocks),
+        ("map blocks", &blocks),
         ("the same blocks as rectangles", &rects),
         ("every cell a rectangle", &cells),
     ];
+    let map_case = Case::new("map", blocks.clone(), range, w.team.radius, 7);
+    let points = &map_case.points;
     let indices: Vec<Option<sensing::ObstacleIndex>> = settings
         .iter()
         .map(|(_, o)| {
             (o.len() >= sensing::OBSTACLE_INDEX_FROM).then(|| sensing::ObstacleIndex::new(o, range))
         })
         .collect();
-    let sense = |k: usize, p: Vec2, obs: &mut gamenav::controller::Observation| {
+    let observe = |k: usize, p: Vec2, obs: &mut gamenav::controller::Observation| {
         sensing::observe_into(
             &[p],
             &[Vec2::zeros()],
@@ -79,21 +189,17 @@ fn main() {
             obs,
         );
     };
-    // The blocks sense the same points through parry as through the rectangles' own
-    // queries (to f32 rounding at the blocks' scale).
+    // The blocks sense the same points as the same rectangles.
     let mut obs = gamenav::controller::Observation::default();
     let mut sensed = [0usize; 3];
-    for &p in &points {
-        sense(0, p, &mut obs);
+    for &p in points {
+        observe(0, p, &mut obs);
         let a = obs.obstacles.clone();
-        sense(1, p, &mut obs);
-        assert_eq!(a.len(), obs.obstacles.len(), "at {p:?}");
-        for (x, y) in a.iter().zip(&obs.obstacles) {
-            assert!((x - y).norm() < 1e-5, "at {p:?}: {x:?} vs {y:?}");
-        }
+        observe(1, p, &mut obs);
+        assert_eq!(a, obs.obstacles, "at {p:?}");
         sensed[0] += a.len();
         sensed[1] += obs.obstacles.len();
-        sense(2, p, &mut obs);
+        observe(2, p, &mut obs);
         sensed[2] += obs.obstacles.len();
     }
     let mut times = vec![Vec::new(); settings.len()];
@@ -101,26 +207,148 @@ fn main() {
         let k = round % settings.len();
         let start = std::time::Instant::now();
         for _ in 0..repeats {
-            for &p in &points {
-                sense(k, p, &mut obs);
+            for &p in points {
+                observe(k, p, &mut obs);
             }
         }
-        let per = start.elapsed().as_nanos() as f64 / (repeats * points.len()) as f64;
-        times[k].push(per);
+        times[k].push(start.elapsed().as_nanos() as f64 / (repeats * points.len()) as f64);
     }
+
+    // 2. The lookups side by side.
+    let mut walls_rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let walls: Vec<Shape> = (0..400)
+        .map(|_| {
+            let a = v2(
+                walls_rng.random_range(0.0..60.0),
+                walls_rng.random_range(0.0..60.0),
+            );
+            let t: f64 = walls_rng.random_range(0.0..std::f64::consts::PI);
+            let l = walls_rng.random_range(2.0..8.0);
+            Shape::Wall {
+                a,
+                b: a + v2(t.cos(), t.sin()) * l,
+                half_thickness: 0.05,
+            }
+        })
+        .collect();
+    let field = load("obstacle_field.ron");
+    let cross = load("intersection.ron");
+    let moving = load("dynamic_goal.ron");
+    let swarm = load("swarm_10k.ron");
+    let cases = [
+        Case::new(
+            "room map, 14 blocks",
+            blocks.clone(),
+            range,
+            w.team.radius,
+            7,
+        ),
+        Case::new(
+            "room map, 10,416 cells",
+            cells.clone(),
+            range,
+            w.team.radius,
+            7,
+        ),
+        Case::new(
+            "intersection, 8 wall segments",
+            cross.obstacles.clone(),
+            cross.sensor.range,
+            cross.team.radius,
+            11,
+        ),
+        Case::new(
+            "dynamic_goal, 10 obstacles",
+            moving.obstacles.clone(),
+            moving.sensor.range,
+            moving.team.radius,
+            12,
+        ),
+        Case::new(
+            "obstacle_field, 20 disks",
+            field.obstacles.clone(),
+            field.sensor.range,
+            field.team.radius,
+            8,
+        ),
+        Case::new(
+            "swarm_10k, 50 obstacles",
+            swarm.obstacles.clone(),
+            swarm.sensor.range,
+            swarm.team.radius,
+            9,
+        ),
+        Case::new("400 walls at random angles", walls, 2.0, 0.2, 10),
+    ];
+    let (mut want, mut got) = (Vec::new(), Vec::new());
+    for case in &cases {
+        for &p in &case.points {
+            case.sense(0, p, &mut want);
+            for how in 1..3 {
+                case.sense(how, p, &mut got);
+                assert_eq!(want, got, "{} (lookup {how}) at {p:?}", case.name);
+            }
+        }
+    }
+    let mut lookup_times = vec![[Vec::new(), Vec::new(), Vec::new()]; cases.len()];
+    let mut out = Vec::new();
+    for round in 0..3 * rounds {
+        let how = round % 3;
+        for (c, case) in cases.iter().enumerate() {
+            // One pass over the points for the thousands of cells.
+            let reps = if case.obstacles.len() > 1000 {
+                1
+            } else {
+                repeats
+            };
+            let start = std::time::Instant::now();
+            for _ in 0..reps {
+                for &p in &case.points {
+                    case.sense(how, p, &mut out);
+                }
+            }
+            lookup_times[c][how]
+                .push(start.elapsed().as_nanos() as f64 / (reps * case.points.len()) as f64);
+        }
+    }
+
     println!(
         "sensing on room_map.ron, {} positions, {rounds} rounds of {repeats} (ns per robot-observation):",
         points.len()
     );
     for (k, (name, o)) in settings.iter().enumerate() {
-        let mut t = times[k].clone();
-        t.sort_by(f64::total_cmp);
+        let (median, fastest) = stats(&times[k]);
         println!(
-            "  {name:<32} {:>6} obstacles, {:>5.1} sensed per robot: median {:>8.0}, fastest {:>8.0}",
+            "  {name:<32} {:>6} obstacles, {:>5.1} sensed per robot: median {median:>8.0}, fastest {fastest:>8.0}",
             o.len(),
             sensed[k] as f64 / points.len() as f64,
-            t[t.len() / 2],
-            t[0]
+        );
+    }
+    println!(
+        "obstacle lookups (ns per robot-observation, median / fastest; grid and BVH against checking each):"
+    );
+    println!(
+        "  {:<30} {:>7} {:>17} {:>17} {:>17} {:>10}",
+        "obstacles", "sensed", "each checked", "grid (before)", "BVH (sensing)", "BVH/grid"
+    );
+    for (c, case) in cases.iter().enumerate() {
+        let mut n = 0;
+        for &p in &case.points {
+            case.sense(0, p, &mut out);
+            n += out.len();
+        }
+        let s: Vec<(f64, f64)> = lookup_times[c].iter().map(|t| stats(t)).collect();
+        println!(
+            "  {:<30} {:>7.1} {:>8.0} / {:>6.0} {:>8.0} / {:>6.0} {:>8.0} / {:>6.0} {:>10.2}",
+            case.name,
+            n as f64 / case.points.len() as f64,
+            s[0].0,
+            s[0].1,
+            s[1].0,
+            s[1].1,
+            s[2].0,
+            s[2].1,
+            s[2].0 / s[1].0
         );
     }
 }

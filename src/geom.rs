@@ -2,6 +2,15 @@
 //!
 //! Everything above the physics layer works in `f64` with nalgebra's `Vector2`; the physics
 //! module converts to rapier's `f32` glam vectors at its boundary.
+//!
+//! Every obstacle query (signed distance, nearest boundary point, inside or not, outline)
+//! is answered by parry, in its 64-bit build `parry2d-f64` (the same library rapier's
+//! colliders use, at the precision of this layer): a disk is a `Ball`, a rectangle or a map
+//! block a `Cuboid`, a wall segment a `Capsule`, a polygon its edges' `Segment`s with
+//! parry's winding-number test for the inside.
+
+use parry::query::PointQuery;
+use parry2d_f64 as parry;
 
 /// The one vector type of every layer above physics.
 pub type Vec2 = nalgebra::Vector2<f64>;
@@ -36,71 +45,115 @@ pub enum Shape {
     Block { center: Vec2, half_extents: Vec2 },
 }
 
-/// `v` in parry's f32 vectors.
-fn pv(v: Vec2) -> parry2d::math::Vector {
-    parry2d::math::Vector::new(v.x as f32, v.y as f32)
+/// `v` as parry's vector.
+fn pv(v: Vec2) -> parry::math::Vector {
+    parry::math::Vector::new(v.x, v.y)
 }
 
-/// A parry f32 vector back in f64.
-fn from_pv(v: parry2d::math::Vector) -> Vec2 {
-    v2(v.x as f64, v.y as f64)
+/// A parry vector as ours.
+fn from_pv(v: parry::math::Vector) -> Vec2 {
+    v2(v.x, v.y)
 }
 
-/// The nearest boundary point to `p` of a shape parry knows and whether `p` is inside, with
-/// the query made in f32 about `origin` (the shape's own frame, so that f32 rounds at the
-/// shape's scale, not the world's).
-fn project(
-    origin: Vec2,
-    p: Vec2,
-    query: impl FnOnce(parry2d::math::Vector) -> parry2d::query::PointProjection,
-) -> (Vec2, bool) {
-    let proj = query(pv(p - origin));
-    (origin + from_pv(proj.point), proj.is_inside)
+/// The parry shape of a [`Shape`] other than a polygon, and where a point is in its frame.
+enum Local {
+    Ball(parry::shape::Ball),
+    Cuboid(parry::shape::Cuboid),
+    Capsule(parry::shape::Capsule),
+}
+
+impl Local {
+    fn query(&self) -> &dyn PointQuery {
+        match self {
+            Local::Ball(s) => s,
+            Local::Cuboid(s) => s,
+            Local::Capsule(s) => s,
+        }
+    }
 }
 
 impl Shape {
-    /// The boundary point nearest `p` and whether `p` lies inside, for the shapes parry's
-    /// queries answer (polygons and walls).
-    fn parry_projection(&self, p: Vec2) -> Option<(Vec2, bool)> {
-        use parry2d::query::PointQuery;
-        match self {
-            Shape::Disk { .. } | Shape::Rect { .. } => None,
+    /// The parry shape (None for a polygon) and the frame it is posed in: the shape's
+    /// centre and rotation (a wall segment's capsule is posed in world coordinates).
+    fn local(&self) -> Option<(Local, Vec2, f64)> {
+        use parry::shape::{Ball, Capsule, Cuboid};
+        Some(match self {
+            Shape::Disk { center, radius } => (Local::Ball(Ball::new(*radius)), *center, 0.0),
+            Shape::Rect {
+                center,
+                half_extents,
+                angle,
+            } => (
+                Local::Cuboid(Cuboid::new(pv(*half_extents))),
+                *center,
+                *angle,
+            ),
             Shape::Block {
                 center,
                 half_extents,
-            } => Some(project(*center, p, |pl| {
-                parry2d::shape::Cuboid::new(pv(*half_extents)).project_local_point(pl, false)
-            })),
-            Shape::Polygon { points } => {
-                let origin = points[0];
-                let local: Vec<parry2d::math::Vector> =
-                    points.iter().map(|q| pv(q - origin)).collect();
-                let pl = pv(p - origin);
-                // The nearest point over the edges' segments; inside by the polygon's
-                // winding.
-                let mut best: Option<(f32, parry2d::math::Vector)> = None;
-                for k in 0..local.len() {
-                    let seg = parry2d::shape::Segment::new(local[k], local[(k + 1) % local.len()]);
-                    let q = seg.project_local_point(pl, false).point;
-                    let d = (q - pl).length_squared();
-                    if best.is_none_or(|(bd, _)| d < bd) {
-                        best = Some((d, q));
-                    }
-                }
-                let (_, q) = best.expect("a polygon has edges");
-                let inside = parry2d::utils::point_in_poly2d(pl, &local);
-                Some((origin + from_pv(q), inside))
-            }
+            } => (Local::Cuboid(Cuboid::new(pv(*half_extents))), *center, 0.0),
             Shape::Wall {
                 a,
                 b,
                 half_thickness,
-            } => Some(project(*a, p, |pl| {
-                parry2d::shape::Capsule::new(pv(Vec2::zeros()), pv(b - a), *half_thickness as f32)
-                    .project_local_point(pl, false)
-            })),
+            } => (
+                Local::Capsule(Capsule::new(pv(*a), pv(*b), *half_thickness)),
+                Vec2::zeros(),
+                0.0,
+            ),
+            Shape::Polygon { .. } => return None,
+        })
+    }
+
+    /// The boundary point nearest `p` and whether `p` lies inside.
+    fn projection(&self, p: Vec2) -> (Vec2, bool) {
+        let Some((shape, origin, angle)) = self.local() else {
+            let Shape::Polygon { points } = self else {
+                unreachable!("only polygons have no single parry shape")
+            };
+            return polygon_projection(points, p);
+        };
+        let pl = to_frame(p - origin, angle);
+        if let Local::Ball(ball) = &shape
+            && pl == Vec2::zeros()
+        {
+            // Every boundary point is nearest the centre; parry's direction is 0/0 there.
+            return (origin + to_world(v2(ball.radius, 0.0), angle), true);
+        }
+        let proj = shape.query().project_local_point(pv(pl), false);
+        (
+            origin + to_world(from_pv(proj.point), angle),
+            proj.is_inside,
+        )
+    }
+}
+
+/// `v` in a frame rotated by `angle` (the identity for 0, as in the world's own frame).
+fn to_frame(v: Vec2, angle: f64) -> Vec2 {
+    if angle == 0.0 { v } else { rotate(v, -angle) }
+}
+
+/// A vector of a frame rotated by `angle` back in the world's frame.
+fn to_world(v: Vec2, angle: f64) -> Vec2 {
+    if angle == 0.0 { v } else { rotate(v, angle) }
+}
+
+/// The nearest boundary point of the polygon `points` to `p` (over its edges' segments)
+/// and whether `p` is inside (by parry's winding number).
+fn polygon_projection(points: &[Vec2], p: Vec2) -> (Vec2, bool) {
+    let pl = pv(p);
+    let mut best: Option<(f64, parry::math::Vector)> = None;
+    for k in 0..points.len() {
+        let seg = parry::shape::Segment::new(pv(points[k]), pv(points[(k + 1) % points.len()]));
+        let q = seg.project_local_point(pl, false).point;
+        let d = (q - pl).length_squared();
+        if best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, q));
         }
     }
+    let (_, q) = best.expect("a polygon has edges");
+    let vertices: Vec<parry::math::Vector> = points.iter().map(|q| pv(*q)).collect();
+    (from_pv(q), parry::utils::point_in_poly2d(pl, &vertices))
 }
 
 impl Shape {
@@ -120,24 +173,12 @@ impl Shape {
 
     /// Signed distance from `p` to the shape's boundary: negative inside.
     pub fn signed_distance(&self, p: Vec2) -> f64 {
-        match self {
-            Shape::Disk { center, radius } => (p - center).norm() - radius,
-            Shape::Rect {
-                center,
-                half_extents,
-                angle,
-            } => {
-                let local = rotate(p - center, -angle);
-                let q = v2(
-                    local.x.abs() - half_extents.x,
-                    local.y.abs() - half_extents.y,
-                );
-                let outside = v2(q.x.max(0.0), q.y.max(0.0)).norm();
-                let inside = q.x.max(q.y).min(0.0);
-                outside + inside
-            }
-            Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. } => {
-                let (q, inside) = self.parry_projection(p).expect("parry answers");
+        match self.local() {
+            Some((shape, origin, angle)) => shape
+                .query()
+                .distance_to_local_point(pv(to_frame(p - origin, angle)), false),
+            None => {
+                let (q, inside) = self.projection(p);
                 let d = (p - q).norm();
                 if inside { -d } else { d }
             }
@@ -145,79 +186,65 @@ impl Shape {
     }
 
     /// The boundary point a range sensor at `p` returns, if the shape lies within `range`
-    /// of it: [`Shape::nearest_boundary_point`] where [`Shape::signed_distance`] is at most
-    /// `range`, with one projection for the shapes parry answers.
+    /// of it (or `p` is inside it): [`Shape::nearest_boundary_point`], from one projection.
     pub fn sensed_point(&self, p: Vec2, range: f64) -> Option<Vec2> {
-        match self.parry_projection(p) {
-            None => (self.signed_distance(p) <= range).then(|| self.nearest_boundary_point(p)),
-            Some((q, inside)) => (inside || (p - q).norm() <= range).then_some(q),
-        }
+        let (q, inside) = self.projection(p);
+        (inside || (p - q).norm() <= range).then_some(q)
     }
 
     /// The point of the shape's boundary nearest to `p`: what a range sensor at `p` returns.
     pub fn nearest_boundary_point(&self, p: Vec2) -> Vec2 {
-        match self {
-            Shape::Disk { center, radius } => {
-                let d = p - center;
-                let n = d.norm();
-                if n > 1e-12 {
-                    center + d * (radius / n)
-                } else {
-                    center + v2(*radius, 0.0)
-                }
-            }
-            Shape::Rect {
-                center,
-                half_extents,
-                angle,
-            } => {
-                let local = rotate(p - center, -angle);
-                let (hx, hy) = (half_extents.x, half_extents.y);
-                let inside = local.x.abs() <= hx && local.y.abs() <= hy;
-                let b = if inside {
-                    // Push out through the nearest face.
-                    let dx = hx - local.x.abs();
-                    let dy = hy - local.y.abs();
-                    if dx <= dy {
-                        v2(hx.copysign(local.x), local.y)
-                    } else {
-                        v2(local.x, hy.copysign(local.y))
-                    }
-                } else {
-                    v2(local.x.clamp(-hx, hx), local.y.clamp(-hy, hy))
-                };
-                center + rotate(b, *angle)
-            }
-            Shape::Polygon { .. } | Shape::Wall { .. } | Shape::Block { .. } => {
-                self.parry_projection(p).expect("parry answers").0
-            }
-        }
+        self.projection(p).0
     }
 
-    /// Closed outline for drawing: a polygon (the first point repeated at the end).
+    /// Closed outline for drawing: a polygon (the first point repeated at the end), each
+    /// round end or disk in `segments` pieces.
     pub fn outline(&self, segments: usize) -> Vec<Vec2> {
-        match self {
-            Shape::Disk { center, radius } => circle(*center, *radius, segments),
-            Shape::Rect {
-                center,
-                half_extents,
-                angle,
-            } => rect_outline(*center, *half_extents, *angle),
-            Shape::Polygon { points } => {
-                let mut v = points.clone();
-                v.push(points[0]);
-                v
+        let mut v: Vec<Vec2> = match self.local() {
+            None => {
+                let Shape::Polygon { points } = self else {
+                    unreachable!("only polygons have no single parry shape")
+                };
+                points.clone()
             }
-            Shape::Block {
-                center,
-                half_extents,
-            } => rect_outline(*center, *half_extents, 0.0),
-            Shape::Wall {
-                a,
-                b,
-                half_thickness,
-            } => capsule_outline(*a, *b, *half_thickness, segments, 1.0),
-        }
+            Some((shape, origin, angle)) => {
+                let n = segments.max(2) as u32;
+                let local = match &shape {
+                    Local::Ball(s) => s.to_polyline(n.max(3)),
+                    Local::Cuboid(s) => s.to_polyline(),
+                    Local::Capsule(s) => s.to_polyline(n),
+                };
+                local
+                    .into_iter()
+                    .map(|q| origin + to_world(from_pv(q), angle))
+                    .collect()
+            }
+        };
+        v.push(v[0]);
+        v
+    }
+
+    /// The smallest axis-aligned box holding the shape: its lower and upper corners
+    /// (parry's bounding box of the posed shape).
+    pub fn aabb(&self) -> (Vec2, Vec2) {
+        use parry::shape::Shape as _;
+        let aabb = match self.local() {
+            Some((shape, origin, angle)) => {
+                let pose = parry::math::Pose::new(pv(origin), angle);
+                match &shape {
+                    Local::Ball(s) => s.compute_aabb(&pose),
+                    Local::Cuboid(s) => s.compute_aabb(&pose),
+                    Local::Capsule(s) => s.compute_aabb(&pose),
+                }
+            }
+            None => {
+                let Shape::Polygon { points } = self else {
+                    unreachable!("only polygons have no single parry shape")
+                };
+                parry::bounding_volume::Aabb::from_points(points.iter().map(|q| pv(*q)))
+            }
+        };
+        (from_pv(aabb.mins), from_pv(aabb.maxs))
     }
 
     /// The same shape moved by `offset`.
@@ -254,15 +281,6 @@ impl Shape {
             } => (b - a).norm() / 2.0 + half_thickness,
         }
     }
-}
-
-/// The closed outline of the rectangle of `half_extents` about `center`, rotated by `angle`.
-fn rect_outline(center: Vec2, half_extents: Vec2, angle: f64) -> Vec<Vec2> {
-    let (hx, hy) = (half_extents.x, half_extents.y);
-    [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy)]
-        .iter()
-        .map(|&(x, y)| center + rotate(v2(x, y), angle))
-        .collect()
 }
 
 /// The closed outline of the capsule a-b of radius r: each end's half circle in `segments`
@@ -391,8 +409,8 @@ mod tests {
             b,
             half_thickness: h,
         };
-        // f32 queries about the shape's own first point: errors of a few micrometres.
-        let tol = 2e-5;
+        // parry's f64 queries against these f64 references.
+        let tol = 1e-9;
         let mut inside = [0, 0];
         for _ in 0..3000 {
             let p = v2(rng.random_range(16.0..27.0), rng.random_range(-11.0..-2.0));

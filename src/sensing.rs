@@ -355,7 +355,7 @@ pub fn observe_into(
     };
     match index {
         Some(index) => {
-            for &k in index.candidates(p) {
+            for k in index.candidates(p) {
                 sense(&obstacles[k as usize]);
             }
         }
@@ -391,48 +391,51 @@ pub fn add_noise(obs: &mut Observation, noise: f64, rng: &mut impl rand::Rng) {
 }
 
 /// Number of obstacles from which sensing looks them up in an [`ObstacleIndex`] rather than
-/// checking each.
-pub const OBSTACLE_INDEX_FROM: usize = 32;
+/// checking each (measured in `benches/sensing.rs`: from 8 wall segments or 10 obstacles on,
+/// the index costs half to four fifths of checking each).
+pub const OBSTACLE_INDEX_FROM: usize = 8;
 
-/// The fixed obstacles by grid cell (cells of the sensing distance): each cell lists, in
-/// index order, every obstacle that a robot somewhere in the cell could sense (its
-/// bounding disk grown by the sensing distance overlaps the cell). Built once per run.
+/// The fixed obstacles in parry's bounding-volume hierarchy over their bounding boxes,
+/// built once per run. A long or diagonal shape enters only the boxes it overlaps (the grid
+/// this replaced listed it in every cell its bounding disk, grown by the sensing distance,
+/// touched); `benches/sensing.rs` measures the two side by side.
 pub struct ObstacleIndex {
-    cell: f64,
-    cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash>,
+    bvh: parry2d_f64::partitioning::Bvh,
+    sensing_distance: f64,
+}
+
+/// A parry vector.
+fn pv(v: Vec2) -> parry2d_f64::math::Vector {
+    parry2d_f64::math::Vector::new(v.x, v.y)
 }
 
 impl ObstacleIndex {
     pub fn new(obstacles: &[Shape], sensing_distance: f64) -> Self {
-        let cell = sensing_distance.max(1e-3);
-        let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash> =
-            Default::default();
-        for (k, o) in obstacles.iter().enumerate() {
-            // A sensed obstacle's centre is within this of the robot.
-            let r = o.bounding_radius() + sensing_distance;
-            let c = o.center();
-            let lo = ((c.x - r) / cell).floor() as i64;
-            let hi = ((c.x + r) / cell).floor() as i64;
-            let (ylo, yhi) = (
-                ((c.y - r) / cell).floor() as i64,
-                ((c.y + r) / cell).floor() as i64,
-            );
-            for cx in lo..=hi {
-                for cy in ylo..=yhi {
-                    cells.entry((cx, cy)).or_default().push(k as u32);
-                }
-            }
+        use parry2d_f64::bounding_volume::Aabb;
+        let boxes: Vec<Aabb> = obstacles
+            .iter()
+            .map(|o| {
+                let (lo, hi) = o.aabb();
+                Aabb::new(pv(lo), pv(hi))
+            })
+            .collect();
+        Self {
+            bvh: parry2d_f64::partitioning::Bvh::from_leaves(
+                parry2d_f64::partitioning::BvhBuildStrategy::Binned,
+                &boxes,
+            ),
+            sensing_distance,
         }
-        Self { cell, cells }
     }
 
-    /// The obstacles a robot at `p` may sense, in index order.
-    pub fn candidates(&self, p: Vec2) -> &[u32] {
-        let key = (
-            (p.x / self.cell).floor() as i64,
-            (p.y / self.cell).floor() as i64,
-        );
-        self.cells.get(&key).map_or(&[], |v| v.as_slice())
+    /// The obstacles a robot at `p` may sense, in index order: those whose bounding box
+    /// lies within the sensing distance of `p` on both axes.
+    pub fn candidates(&self, p: Vec2) -> smallvec::SmallVec<[u32; 16]> {
+        let r = parry2d_f64::math::Vector::splat(self.sensing_distance);
+        let query = parry2d_f64::bounding_volume::Aabb::new(pv(p) - r, pv(p) + r);
+        let mut found: smallvec::SmallVec<[u32; 16]> = self.bvh.intersect_aabb(&query).collect();
+        found.sort_unstable();
+        found
     }
 }
 
@@ -472,6 +475,21 @@ mod tests {
                                 rng.random_range(0.1..2.0),
                             ),
                             angle: rng.random_range(0.0..3.0),
+                        }
+                    } else if k % 3 == 1 {
+                        // Long walls at any angle, and triangles.
+                        let t: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                        let b = center + v2(t.cos(), t.sin()) * rng.random_range(0.5..12.0);
+                        if k % 2 == 0 {
+                            Shape::Wall {
+                                a: center,
+                                b,
+                                half_thickness: rng.random_range(0.02..0.3),
+                            }
+                        } else {
+                            Shape::Polygon {
+                                points: vec![center, b, center + v2(-(b - center).y, 0.5)],
+                            }
                         }
                     } else {
                         Shape::Disk {
