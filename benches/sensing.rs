@@ -6,10 +6,11 @@
 //!    `observe_into` as a run calls it (the obstacle index from
 //!    `sensing::OBSTACLE_INDEX_FROM` obstacles on).
 //! 2. The obstacle lookups side by side on the same obstacles and positions: every obstacle
-//!    checked; the uniform grid sensing used until 2026-12-18 (kept here as the reference:
-//!    cells of the sensing distance, each listing every obstacle whose bounding disk grown
-//!    by that distance touches it); and sensing's index now, `sensing::ObstacleIndex`
-//!    (parry's BVH over the obstacles' bounding boxes). On the map, on `intersection.ron`'s 8 wall segments, `dynamic_goal.ron`'s
+//!    checked, and the two structures of `sensing::ObstacleIndex`: the uniform grid
+//!    (`ObstacleIndex::grid`: cells of the sensing distance, each listing every obstacle
+//!    whose bounding disk grown by that distance touches it) and parry's BVH over the
+//!    obstacles' bounding boxes (`ObstacleIndex::tree`); `*` marks the one
+//!    `ObstacleIndex::new` picks. On the map, on `intersection.ron`'s 8 wall segments, `dynamic_goal.ron`'s
 //!    10 and `obstacle_field.ron`'s 20 obstacles, `swarm_10k.ron`'s 50, and 400 long walls
 //!    at random angles. Each lookup must sense the same points in the same order as checking
 //!    every obstacle (asserted).
@@ -22,48 +23,16 @@ use gamenav::geom::{Shape, Vec2, v2};
 use gamenav::sensing;
 use rand::{Rng, SeedableRng};
 
-/// The uniform grid sensing used before parry's BVH (until 2026-12-18), the reference the
-/// index is measured against: cells of the sensing distance, each listing every obstacle
-/// whose bounding disk grown by that distance touches it.
-struct Grid {
-    cell: f64,
-    cells: std::collections::HashMap<(i64, i64), Vec<u32>>,
-}
-
-impl Grid {
-    fn new(obstacles: &[Shape], sensing_distance: f64) -> Self {
-        let cell = sensing_distance.max(1e-3);
-        let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>> = Default::default();
-        for (k, o) in obstacles.iter().enumerate() {
-            let r = o.bounding_radius() + sensing_distance;
-            let c = o.center();
-            let f = |x: f64| (x / cell).floor() as i64;
-            for cx in f(c.x - r)..=f(c.x + r) {
-                for cy in f(c.y - r)..=f(c.y + r) {
-                    cells.entry((cx, cy)).or_default().push(k as u32);
-                }
-            }
-        }
-        Self { cell, cells }
-    }
-
-    fn candidates(&self, p: Vec2) -> &[u32] {
-        let key = (
-            (p.x / self.cell).floor() as i64,
-            (p.y / self.cell).floor() as i64,
-        );
-        self.cells.get(&key).map_or(&[], |v| v.as_slice())
-    }
-}
-
 /// A set of obstacles, positions to sense them from, and the lookups over them.
 struct Case {
     name: String,
     obstacles: Vec<Shape>,
     points: Vec<Vec2>,
     range: f64,
-    grid: Grid,
-    index: sensing::ObstacleIndex,
+    grid: sensing::ObstacleIndex,
+    tree: sensing::ObstacleIndex,
+    /// Whether `ObstacleIndex::new` picks the grid for these obstacles.
+    picks_grid: bool,
 }
 
 impl Case {
@@ -84,16 +53,20 @@ impl Case {
         }
         Self {
             name: name.into(),
-            grid: Grid::new(&obstacles, range),
-            index: sensing::ObstacleIndex::new(&obstacles, range),
+            grid: sensing::ObstacleIndex::grid(&obstacles, range),
+            tree: sensing::ObstacleIndex::tree(&obstacles, range),
+            picks_grid: matches!(
+                sensing::ObstacleIndex::new(&obstacles, range),
+                sensing::ObstacleIndex::Grid { .. }
+            ),
             obstacles,
             points,
             range,
         }
     }
 
-    /// The points sensed from `p` into `out`: lookup 0 checks every obstacle, 1 the grid
-    /// sensing used before, 2 sensing's index (parry's BVH).
+    /// The points sensed from `p` into `out`: lookup 0 checks every obstacle, 1 the
+    /// index's grid, 2 its BVH.
     fn sense(&self, how: usize, p: Vec2, out: &mut Vec<Vec2>) {
         out.clear();
         let mut sense = |s: &Shape| {
@@ -105,14 +78,10 @@ impl Case {
             0 => self.obstacles.iter().for_each(sense),
             1 => self
                 .grid
-                .candidates(p)
-                .iter()
-                .for_each(|&k| sense(&self.obstacles[k as usize])),
+                .for_each_candidate(p, |k| sense(&self.obstacles[k as usize])),
             _ => self
-                .index
-                .candidates(p)
-                .into_iter()
-                .for_each(|k| sense(&self.obstacles[k as usize])),
+                .tree
+                .for_each_candidate(p, |k| sense(&self.obstacles[k as usize])),
         }
     }
 }
@@ -329,7 +298,7 @@ fn main() {
     );
     println!(
         "  {:<30} {:>7} {:>17} {:>17} {:>17} {:>10}",
-        "obstacles", "sensed", "each checked", "grid (before)", "BVH (sensing)", "BVH/grid"
+        "obstacles", "sensed", "each checked", "grid", "BVH", "BVH/grid"
     );
     for (c, case) in cases.iter().enumerate() {
         let mut n = 0;
@@ -339,15 +308,17 @@ fn main() {
         }
         let s: Vec<(f64, f64)> = lookup_times[c].iter().map(|t| stats(t)).collect();
         println!(
-            "  {:<30} {:>7.1} {:>8.0} / {:>6.0} {:>8.0} / {:>6.0} {:>8.0} / {:>6.0} {:>10.2}",
+            "  {:<30} {:>7.1} {:>8.0} / {:>6.0} {:>8.0} / {:>6.0}{} {:>8.0} / {:>6.0}{} {:>9.2}",
             case.name,
             n as f64 / case.points.len() as f64,
             s[0].0,
             s[0].1,
             s[1].0,
             s[1].1,
+            if case.picks_grid { "*" } else { " " },
             s[2].0,
             s[2].1,
+            if case.picks_grid { " " } else { "*" },
             s[2].0 / s[1].0
         );
     }

@@ -355,9 +355,7 @@ pub fn observe_into(
     };
     match index {
         Some(index) => {
-            for k in index.candidates(p) {
-                sense(&obstacles[k as usize]);
-            }
+            index.for_each_candidate(p, |k| sense(&obstacles[k as usize]));
         }
         None => obstacles.iter().for_each(sense),
     }
@@ -392,16 +390,29 @@ pub fn add_noise(obs: &mut Observation, noise: f64, rng: &mut impl rand::Rng) {
 
 /// Number of obstacles from which sensing looks them up in an [`ObstacleIndex`] rather than
 /// checking each (measured in `benches/sensing.rs`: from 8 wall segments or 10 obstacles on,
-/// the index costs half to four fifths of checking each).
+/// an index costs half to nine tenths of checking each).
 pub const OBSTACLE_INDEX_FROM: usize = 8;
 
-/// The fixed obstacles in parry's bounding-volume hierarchy over their bounding boxes,
-/// built once per run. A long or diagonal shape enters only the boxes it overlaps (the grid
-/// this replaced listed it in every cell its bounding disk, grown by the sensing distance,
-/// touched); `benches/sensing.rs` measures the two side by side.
-pub struct ObstacleIndex {
-    bvh: parry2d_f64::partitioning::Bvh,
-    sensing_distance: f64,
+/// The fixed obstacles by place, built once per run: what a robot at a point may sense, in
+/// index order. Two structures, chosen by the obstacles' size (`benches/sensing.rs` measures
+/// both on the same obstacles):
+/// - a uniform grid of sensing-distance cells, each listing every obstacle whose bounding
+///   disk grown by the sensing distance touches it, when every obstacle is small (bounding
+///   radius within half the sensing distance): one hash lookup per query, the faster for
+///   many small obstacles (0.65-0.95x the BVH's time on 20 disks, 50 obstacles, 10,416 cells);
+/// - parry's bounding-volume hierarchy over the obstacles' bounding boxes otherwise: a
+///   long or large shape (a wall, a map block) enters only the boxes it overlaps where the
+///   grid would list it in every cell of its grown bounding disk (0.6-0.8x the grid's time
+///   on a map's blocks and a junction's walls).
+pub enum ObstacleIndex {
+    Grid {
+        cell: f64,
+        cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash>,
+    },
+    Tree {
+        bvh: parry2d_f64::partitioning::Bvh,
+        sensing_distance: f64,
+    },
 }
 
 /// A parry vector.
@@ -410,7 +421,39 @@ fn pv(v: Vec2) -> parry2d_f64::math::Vector {
 }
 
 impl ObstacleIndex {
+    /// The index sensing uses for `obstacles`: the grid when all are small, else the BVH.
     pub fn new(obstacles: &[Shape], sensing_distance: f64) -> Self {
+        if obstacles
+            .iter()
+            .all(|o| o.bounding_radius() <= sensing_distance / 2.0)
+        {
+            Self::grid(obstacles, sensing_distance)
+        } else {
+            Self::tree(obstacles, sensing_distance)
+        }
+    }
+
+    /// The grid over `obstacles`, whatever their size.
+    pub fn grid(obstacles: &[Shape], sensing_distance: f64) -> Self {
+        let cell = sensing_distance.max(1e-3);
+        let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash> =
+            Default::default();
+        let f = |x: f64| (x / cell).floor() as i64;
+        for (k, o) in obstacles.iter().enumerate() {
+            // A sensed obstacle's centre is within this of the robot.
+            let r = o.bounding_radius() + sensing_distance;
+            let c = o.center();
+            for cx in f(c.x - r)..=f(c.x + r) {
+                for cy in f(c.y - r)..=f(c.y + r) {
+                    cells.entry((cx, cy)).or_default().push(k as u32);
+                }
+            }
+        }
+        Self::Grid { cell, cells }
+    }
+
+    /// Parry's BVH over `obstacles`, whatever their size.
+    pub fn tree(obstacles: &[Shape], sensing_distance: f64) -> Self {
         use parry2d_f64::bounding_volume::Aabb;
         let boxes: Vec<Aabb> = obstacles
             .iter()
@@ -419,7 +462,7 @@ impl ObstacleIndex {
                 Aabb::new(pv(lo), pv(hi))
             })
             .collect();
-        Self {
+        Self::Tree {
             bvh: parry2d_f64::partitioning::Bvh::from_leaves(
                 parry2d_f64::partitioning::BvhBuildStrategy::Binned,
                 &boxes,
@@ -428,14 +471,28 @@ impl ObstacleIndex {
         }
     }
 
-    /// The obstacles a robot at `p` may sense, in index order: those whose bounding box
-    /// lies within the sensing distance of `p` on both axes.
-    pub fn candidates(&self, p: Vec2) -> smallvec::SmallVec<[u32; 16]> {
-        let r = parry2d_f64::math::Vector::splat(self.sensing_distance);
-        let query = parry2d_f64::bounding_volume::Aabb::new(pv(p) - r, pv(p) + r);
-        let mut found: smallvec::SmallVec<[u32; 16]> = self.bvh.intersect_aabb(&query).collect();
-        found.sort_unstable();
-        found
+    /// Calls `f` with every obstacle a robot at `p` may sense, in index order (the grid:
+    /// those listed in p's cell; the BVH: those whose bounding box lies within the sensing
+    /// distance of `p` on both axes).
+    pub fn for_each_candidate(&self, p: Vec2, mut f: impl FnMut(u32)) {
+        match self {
+            Self::Grid { cell, cells } => {
+                let key = ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+                if let Some(v) = cells.get(&key) {
+                    v.iter().for_each(|&k| f(k));
+                }
+            }
+            Self::Tree {
+                bvh,
+                sensing_distance,
+            } => {
+                let r = parry2d_f64::math::Vector::splat(*sensing_distance);
+                let query = parry2d_f64::bounding_volume::Aabb::new(pv(p) - r, pv(p) + r);
+                let mut found: smallvec::SmallVec<[u32; 16]> = bvh.intersect_aabb(&query).collect();
+                found.sort_unstable();
+                found.into_iter().for_each(f);
+            }
+        }
     }
 }
 
@@ -499,45 +556,74 @@ mod tests {
                     }
                 })
                 .collect();
-            let index = ObstacleIndex::new(&obstacles, range);
-            let positions: Vec<Vec2> = (0..300)
-                .map(|_| v2(rng.random_range(-40.0..40.0), rng.random_range(-40.0..40.0)))
-                .collect();
-            let velocities = vec![Vec2::zeros(); positions.len()];
-            for i in 0..positions.len() {
-                let all = observe(
-                    &positions,
-                    &velocities,
-                    &[],
-                    &obstacles,
-                    i,
-                    Vec2::zeros(),
-                    None,
-                    range,
-                );
-                let mut looked_up = Observation::default();
-                observe_into(
-                    &positions,
-                    &velocities,
-                    &[],
-                    &obstacles,
-                    Some(&index),
-                    i,
-                    Vec2::zeros(),
-                    None,
-                    range,
-                    &mut looked_up,
-                );
-                assert_eq!(
-                    all.obstacles, looked_up.obstacles,
-                    "trial {trial}, robot {i}"
-                );
-                assert_eq!(all.obstacle_shapes, looked_up.obstacle_shapes);
-                sensed += all.obstacles.len();
+            for index in [
+                ObstacleIndex::grid(&obstacles, range),
+                ObstacleIndex::tree(&obstacles, range),
+            ] {
+                let positions: Vec<Vec2> = (0..300)
+                    .map(|_| v2(rng.random_range(-40.0..40.0), rng.random_range(-40.0..40.0)))
+                    .collect();
+                let velocities = vec![Vec2::zeros(); positions.len()];
+                for i in 0..positions.len() {
+                    let all = observe(
+                        &positions,
+                        &velocities,
+                        &[],
+                        &obstacles,
+                        i,
+                        Vec2::zeros(),
+                        None,
+                        range,
+                    );
+                    let mut looked_up = Observation::default();
+                    observe_into(
+                        &positions,
+                        &velocities,
+                        &[],
+                        &obstacles,
+                        Some(&index),
+                        i,
+                        Vec2::zeros(),
+                        None,
+                        range,
+                        &mut looked_up,
+                    );
+                    assert_eq!(
+                        all.obstacles, looked_up.obstacles,
+                        "trial {trial}, robot {i}"
+                    );
+                    assert_eq!(all.obstacle_shapes, looked_up.obstacle_shapes);
+                    sensed += all.obstacles.len();
+                }
             }
         }
         // The worlds are dense enough that robots do sense obstacles.
         assert!(sensed > 1000, "{sensed}");
+    }
+
+    #[test]
+    fn the_index_is_a_grid_for_small_obstacles_and_a_tree_for_large_ones() {
+        use crate::geom::v2;
+        let disks: Vec<Shape> = (0..20)
+            .map(|k| Shape::Disk {
+                center: v2(k as f64, 0.0),
+                radius: 0.2,
+            })
+            .collect();
+        assert!(matches!(
+            ObstacleIndex::new(&disks, 2.0),
+            ObstacleIndex::Grid { .. }
+        ));
+        let mut with_wall = disks.clone();
+        with_wall.push(Shape::Wall {
+            a: v2(0.0, 1.0),
+            b: v2(5.0, 1.0),
+            half_thickness: 0.05,
+        });
+        assert!(matches!(
+            ObstacleIndex::new(&with_wall, 2.0),
+            ObstacleIndex::Tree { .. }
+        ));
     }
 
     #[test]
