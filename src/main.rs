@@ -74,6 +74,11 @@ enum Command {
         /// Do not write a recording.
         #[arg(long)]
         no_record: bool,
+        /// Measure the game's Nash gap only in the games of every N-th control step (it
+        /// never changes a decision; each measured game costs about a third more) [default:
+        /// 1, every game].
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "reproduce")]
+        gap_every: Option<u64>,
         /// Run randomised instance K of the world (see `randomize` in the world file)
         /// instead of the file as written.
         #[arg(long, value_name = "K")]
@@ -184,6 +189,11 @@ enum Command {
         /// configuration, on the same instances; runs.csv gets a column per PATH.
         #[arg(long = "set", value_name = "PATH=VALUES")]
         set: Vec<world::set::Setting>,
+        /// Measure the game's Nash gap in the games of every N-th control step (1: every
+        /// game). The gap never changes a run, only the gap columns; each measured game
+        /// costs about a third more.
+        #[arg(long, value_name = "N", default_value_t = eval::GAP_EVERY, value_parser = clap::value_parser!(u64).range(1..))]
+        gap_every: u64,
     },
     /// Combine the output directories of `eval --shard` runs into the files an unsharded
     /// evaluation writes.
@@ -341,6 +351,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             record_failures,
             resume,
             set,
+            gap_every,
         } => {
             let worlds = if worlds.is_empty() {
                 eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
@@ -394,6 +405,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     settings: set,
                     configs,
                     runs,
+                    gap_every,
                 },
                 out: out.clone(),
                 jobs,
@@ -492,6 +504,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             set,
             steps,
             no_record,
+            gap_every,
             instance,
             method,
             noise,
@@ -553,6 +566,10 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                         noise,
                         steps,
                     );
+                    let spec = gamenav::record::RunSpec {
+                        nash_gap_every: gap_every.unwrap_or(1),
+                        ..spec
+                    };
                     (spec, w, None)
                 }
             };
@@ -600,6 +617,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
             options.internals = (options.internals || internals) && !no_internals;
             options.live = live;
+            let spec_gap_every = spec.nash_gap_every;
             options.spec = Some(spec);
             let mut recorder = match &recording {
                 Some(path) => Some(gamenav::record::Recorder::create(path, &w, &options)?),
@@ -616,7 +634,8 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             // The runs.csv row is built only when asked for.
             let mut row = csv.is_some().then(eval::RowObserver::new);
             let mut strict_check = StrictContacts;
-            let controller = method.controller(&w);
+            let mut controller = method.controller(&w);
+            controller.diagnose_every(spec_gap_every);
             let mut run = Simulation::builder(w)
                 .controller(controller)
                 .noise(noise)

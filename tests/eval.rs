@@ -115,6 +115,9 @@ fn rows_are_the_same_alone_and_in_eval_for_any_jobs() {
             "--noise",
             noise,
             "--no-record",
+            // The evaluation's default: the Nash gap of every 4th step's games.
+            "--gap-every",
+            "4",
             "--csv",
             csv.to_str().unwrap(),
         ]);
@@ -521,4 +524,80 @@ fn paper_flag_runs_the_papers_configurations_without_orca() {
         .output()
         .unwrap();
     assert_eq!(both.status.code(), Some(2));
+}
+
+/// `--gap-every` changes only the Nash gap columns: the same runs, the gap measured in fewer
+/// games; with 1, every game, as `run` measures it.
+#[test]
+fn the_gap_cadence_changes_only_the_gap_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = common::small_world(dir.path());
+    let (every, fourth) = (dir.path().join("every"), dir.path().join("fourth"));
+    eval(&w, &every, &["--gap-every", "1"]);
+    eval(&w, &fourth, &[]);
+    let plan = std::fs::read_to_string(fourth.join("plan.txt")).unwrap();
+    assert!(plan.contains("nash_gap_every 4\n"), "{plan}");
+    let gap_columns = [
+        "nash_gap_mean",
+        "nash_gap_max",
+        "zero_gap_share",
+        "equilibrium_share",
+        "max_infeasibility",
+    ];
+    let (a, b) = (
+        read_runs(&every.join("runs.csv")),
+        read_runs(&fourth.join("runs.csv")),
+    );
+    assert_eq!(a.len(), b.len());
+    let mut differ = 0;
+    for (x, y) in a.iter().zip(&b) {
+        for (k, v) in x {
+            if gap_columns.contains(&k.as_str()) {
+                differ += (v != &y[k]) as usize;
+                // Measured in the games of every 4th step: a game's gap or none.
+                if x["method"] == "game" {
+                    assert!(!y[k].is_empty(), "{k} empty in {y:?}");
+                }
+            } else {
+                assert_eq!(v, &y[k], "{k} differs");
+            }
+        }
+    }
+    assert!(differ > 0, "the sample changed no gap figure");
+    for f in ["contacts.csv", "curves.csv", "curve_sums.csv"] {
+        assert_eq!(
+            std::fs::read(every.join(f)).unwrap(),
+            std::fs::read(fourth.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Resuming with another cadence is another evaluation.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gamenav"))
+        .args([
+            "eval",
+            "--worlds",
+            w.to_str().unwrap(),
+            "--methods",
+            "game",
+            "greedy",
+            "random",
+            "--noise",
+            "0",
+            "0.1",
+            "--runs",
+            "3",
+            "--resume",
+            "--out",
+            fourth.to_str().unwrap(),
+            "--gap-every",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("another evaluation"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

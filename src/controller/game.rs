@@ -203,6 +203,10 @@ pub struct GameController {
     /// Whether each game measures its Nash gap at its final strategies
     /// ([`GameDiagnostics::nash_gap`]: one more best response per neighbour). On by default.
     pub measure_gap: bool,
+    /// With `measure_gap`, the games measured: those of the control steps that are a
+    /// multiple of this (1, the default: every game; `eval` measures every 4th step's, see
+    /// [`Controller::diagnose_every`]). The gap never changes a decision.
+    pub gap_every: u64,
 }
 
 impl GameController {
@@ -215,6 +219,7 @@ impl GameController {
             max_speed,
             keep_estimates: true,
             measure_gap: true,
+            gap_every: 1,
         }
     }
 }
@@ -230,7 +235,7 @@ impl Controller for GameController {
             obs,
             false,
             self.keep_estimates,
-            self.measure_gap,
+            self.measure_gap && obs.step % self.gap_every.max(1) == 0,
         );
         Decision {
             velocity: super::velocity_towards(
@@ -242,6 +247,10 @@ impl Controller for GameController {
             strategy: Some(strategy),
             report: Some(Box::new(diagnostics)),
         }
+    }
+
+    fn diagnose_every(&mut self, steps: u64) {
+        self.gap_every = steps.max(1);
     }
 }
 

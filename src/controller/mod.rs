@@ -39,6 +39,9 @@ pub struct Observation {
     /// With per-robot goals, the sensed neighbours' true goals, in the same order (what a
     /// controller may use if the assignment is known; empty with a team goal).
     pub neighbour_goals: Vec<Vec2>,
+    /// The control step this observation is made at (0 for the first decision): the
+    /// robot's clock, as steps of the world's control period.
+    pub step: u64,
 }
 
 impl Default for Observation {
@@ -54,6 +57,7 @@ impl Default for Observation {
             obstacle_shapes: Vec::new(),
             goal: Vec2::zeros(),
             neighbour_goals: Vec::new(),
+            step: 0,
         }
     }
 }
@@ -116,6 +120,15 @@ pub trait Controller: Send + Sync {
     /// Decides one robot's velocity target from its observation. `rng` is this robot's own
     /// stream for this step (a pure function of the run's seed, the step and the robot).
     fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision;
+
+    /// Asks the controller to compute its costly diagnostics (those that do not change its
+    /// decisions) only at every `steps`-th control step: 1, the default, at every step.
+    /// `eval --gap-every` calls it; the game measures its Nash gap at the steps
+    /// [`Observation::step`] a multiple of `steps`. Controllers without such diagnostics
+    /// ignore it.
+    fn diagnose_every(&mut self, steps: u64) {
+        let _ = steps;
+    }
 }
 
 /// The methods a world file or the command line can name.

@@ -18,7 +18,7 @@ pub mod table;
 pub use curves::{CURVE_METRICS, Curves, Sums};
 pub use merge::merge;
 pub use plan::{
-    Config, ControllerFactory, PAPER_WORLDS, Plan, RunKey, Shard, fmt_num, paper_configs,
+    Config, ControllerFactory, GAP_EVERY, PAPER_WORLDS, Plan, RunKey, Shard, fmt_num, paper_configs,
 };
 pub use rows::{BadInput, CURVE_SUMS_HEADER, ContactKind, ContactRow, CurveSumRow};
 pub use run::{

@@ -147,7 +147,15 @@ pub struct Plan {
     pub settings: Vec<Setting>,
     pub configs: Vec<Config>,
     pub runs: u64,
+    /// The game measures its Nash gap in the games of the control steps that are a multiple
+    /// of this ([`crate::controller::Controller::diagnose_every`]): [`GAP_EVERY`] by
+    /// default, 1 for every game. It changes no trajectory, only the gap columns.
+    pub gap_every: u64,
 }
+
+/// The evaluation's default [`Plan::gap_every`]: the Nash gap of every 4th step's games,
+/// which keeps its cost in `eval --paper` under 10% (PERFORMANCE.md, 2026-12-18).
+pub const GAP_EVERY: u64 = 4;
 
 /// One run of the plan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -167,6 +175,7 @@ impl Plan {
             settings: Vec::new(),
             configs,
             runs,
+            gap_every: GAP_EVERY,
         }
     }
 
@@ -302,6 +311,7 @@ impl Plan {
             s += &format!("config {} {}\n", c.method, fmt_num(c.noise));
         }
         s += &format!("runs {}\n", self.runs);
+        s += &format!("nash_gap_every {}\n", self.gap_every);
         s
     }
 
@@ -325,6 +335,8 @@ impl Plan {
 
     pub(crate) fn parse(text: &str) -> anyhow::Result<Plan> {
         let mut plan = Plan::new(vec![], vec![], 0);
+        // A plan written before the line existed measured every game.
+        plan.gap_every = 1;
         for line in text.lines() {
             let parts: Vec<&str> = line.split_whitespace().collect();
             match parts.as_slice() {
@@ -342,6 +354,7 @@ impl Plan {
                     factory: None,
                 }),
                 ["runs", r] => plan.runs = r.parse()?,
+                ["nash_gap_every", k] => plan.gap_every = k.parse()?,
                 ["partial", _, "of", _, "runs"] => {}
                 _ => bail!("unreadable plan line {line:?}"),
             }

@@ -116,7 +116,8 @@ pub struct RunOutput {
 
 /// Runs one (world instance, configuration) without recording.
 pub fn run_one(world: &World, instance: u64, config: &Config) -> anyhow::Result<RunOutput> {
-    run_until(world, instance, config, None)?.context("the run was stopped without a stop token")
+    run_until(world, instance, config, super::GAP_EVERY, None)?
+        .context("the run was stopped without a stop token")
 }
 
 /// [`run_one`], abandoned (`None`) at the next control step once `stop` is stopped.
@@ -124,6 +125,7 @@ fn run_until(
     world: &World,
     instance: u64,
     config: &Config,
+    gap_every: u64,
     stop: Option<&StopToken>,
 ) -> anyhow::Result<Option<RunOutput>> {
     let w = world.instance(instance).map_err(anyhow::Error::msg)?;
@@ -132,7 +134,8 @@ fn run_until(
         series: Vec::with_capacity(w.max_steps as usize + 1),
         contacts: Vec::new(),
     };
-    let controller = config.controller(&w)?;
+    let mut controller = config.controller(&w)?;
+    controller.diagnose_every(gap_every);
     let mut sim = Simulation::builder(w)
         .controller(controller)
         .noise(config.noise)
@@ -459,19 +462,25 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             }
             let world = &worlds[scenario(key)];
             let config = &opts.plan.configs[key.config];
-            let outcome =
-                run_until(world, key.instance, config, opts.stop.as_ref()).and_then(|run| {
-                    let Some(run) = run else { return Ok(()) };
-                    let robot_steps = run.record.steps * world.robot_count() as u64;
-                    // On disk first: a run counts once it is in the journal.
-                    let frame = journal::encode_run(*index, &run);
-                    journal.lock().expect("journal lock").append(&frame)?;
-                    results.lock().expect("results lock").add(*key, *index, run);
-                    steps.fetch_add(robot_steps, std::sync::atomic::Ordering::Relaxed);
-                    ran.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    progress.tick();
-                    Ok(())
-                });
+            let outcome = run_until(
+                world,
+                key.instance,
+                config,
+                opts.plan.gap_every,
+                opts.stop.as_ref(),
+            )
+            .and_then(|run| {
+                let Some(run) = run else { return Ok(()) };
+                let robot_steps = run.record.steps * world.robot_count() as u64;
+                // On disk first: a run counts once it is in the journal.
+                let frame = journal::encode_run(*index, &run);
+                journal.lock().expect("journal lock").append(&frame)?;
+                results.lock().expect("results lock").add(*key, *index, run);
+                steps.fetch_add(robot_steps, std::sync::atomic::Ordering::Relaxed);
+                ran.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                progress.tick();
+                Ok(())
+            });
             if let Err(e) = outcome {
                 let mut slot = first_error.lock().expect("error lock");
                 if slot.is_none() {
@@ -617,7 +626,7 @@ fn record_failures(
                     .map_err(anyhow::Error::msg)?;
                 let mut options = crate::record::RecordOptions::for_team(w.robot_count());
                 options.internals = true;
-                options.spec = Some(crate::record::RunSpec::new(
+                let mut spec = crate::record::RunSpec::new(
                     &opts.plan.worlds[key.world],
                     &texts[s],
                     None,
@@ -625,12 +634,15 @@ fn record_failures(
                     &config.method,
                     config.noise,
                     None,
-                ));
+                );
+                spec.nash_gap_every = opts.plan.gap_every;
+                options.spec = Some(spec);
                 // Finished under another name (the recorder renames its file into place at
                 // the run's end, interrupted or not), renamed once the run is whole.
                 let partial = dir.join(format!("{name}.partial"));
                 let mut recorder = crate::record::Recorder::create(&partial, &w, &options)?;
-                let controller = config.controller(&w)?;
+                let mut controller = config.controller(&w)?;
+                controller.diagnose_every(opts.plan.gap_every);
                 let mut stats = RowObserver::new();
                 let mut sim = Simulation::builder(w)
                     .controller(controller)

@@ -532,8 +532,17 @@ fn games_table(
          the strategy the neighbour chose, and to where it was after the step (mean over runs \
          of the run's mean over pairs and steps); before contacts, the same strategy error \
          over the pair's last 5 steps before each robot-robot contact that began (mean over \
-         the runs with such a contact), beside the run mean of those same runs.\n\n",
+         the runs with such a contact), beside the run mean of those same runs.",
     );
+    s += &if plan.gap_every > 1 {
+        format!(
+            " The Nash gap figures are over the games of every {}th control step (`--gap-every`; \
+             the gap never changes a decision).\n\n",
+            plan.gap_every
+        )
+    } else {
+        " The Nash gap figures are over every game.\n\n".to_owned()
+    };
     s += &format!("| method |{}", set.header);
     s += " games with gap < 1e-6 | games at an equilibrium | mean Nash gap | max Nash gap | strategy error (m) | position error (m) | strategy error before contacts (m) | same runs' mean (m) |\n";
     s += &format!("|---|{}---|---|---|---|---|---|---|---|\n", set.rule);

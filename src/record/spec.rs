@@ -26,6 +26,10 @@ pub struct RunSpec {
     pub noise: f64,
     /// `--steps`, if it replaced the world's limit.
     pub steps: Option<u64>,
+    /// The game measured its Nash gap in the games of every this many control steps
+    /// (`--gap-every`; 1, and in recordings written before it existed: every game).
+    #[serde(default = "every_game")]
+    pub nash_gap_every: u64,
     pub gamenav_version: String,
     pub git_revision: String,
 }
@@ -50,6 +54,7 @@ impl RunSpec {
             method: method.to_owned(),
             noise,
             steps,
+            nash_gap_every: 1,
             gamenav_version: env!("CARGO_PKG_VERSION").to_owned(),
             git_revision: env!("GAMENAV_GIT_REVISION").to_owned(),
         }
@@ -58,7 +63,7 @@ impl RunSpec {
     /// A short Markdown description, for the Viewer.
     pub(super) fn markdown(&self) -> String {
         format!(
-            "# gamenav run\n\n| | |\n|---|---|\n| world file | `{}` |\n| world hash (FNV-1a 64) | `{}` |\n| seed | {} |\n| instance | {} |\n| method | {} |\n| noise | {} |\n| step limit | {} |\n| gamenav | {} ({}) |\n\nReplay: `gamenav run --reproduce THIS.rrd`\n",
+            "# gamenav run\n\n| | |\n|---|---|\n| world file | `{}` |\n| world hash (FNV-1a 64) | `{}` |\n| seed | {} |\n| instance | {} |\n| method | {} |\n| noise | {} |\n| step limit | {} |\n| Nash gap measured | {} |\n| gamenav | {} ({}) |\n\nReplay: `gamenav run --reproduce THIS.rrd`\n",
             self.world_file,
             self.world_hash,
             self.seed.map_or("the file's".into(), |s| s.to_string()),
@@ -67,10 +72,19 @@ impl RunSpec {
             self.method,
             self.noise,
             self.steps.map_or("the world's".into(), |s| s.to_string()),
+            if self.nash_gap_every > 1 {
+                format!("in the games of every {}th step", self.nash_gap_every)
+            } else {
+                "in every game".to_owned()
+            },
             self.gamenav_version,
             self.git_revision
         )
     }
+}
+
+fn every_game() -> u64 {
+    1
 }
 
 /// Reads the [`RunSpec`] back from a recording gamenav wrote.

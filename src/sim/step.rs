@@ -157,6 +157,7 @@ impl Simulation {
                 obs,
             );
             obs.heading = self.headings.get(i).copied();
+            obs.step = self.step;
             if self.noise > 0.0 {
                 sensing::add_noise(
                     obs,
