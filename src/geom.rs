@@ -55,7 +55,14 @@ fn from_pv(v: parry::math::Vector) -> Vec2 {
     v2(v.x, v.y)
 }
 
-/// The parry shape of a [`Shape`] other than a polygon, and where a point is in its frame.
+/// A [`Shape`] as parry sees it: one of its shapes posed at a point and an angle, or a
+/// polygon's vertices (answered edge by edge).
+enum Parry<'a> {
+    Posed(Local, Vec2, f64),
+    Polygon(&'a [Vec2]),
+}
+
+/// The parry shapes a [`Shape`] other than a polygon is.
 enum Local {
     Ball(parry::shape::Ball),
     Cuboid(parry::shape::Cuboid),
@@ -73,11 +80,11 @@ impl Local {
 }
 
 impl Shape {
-    /// The parry shape (None for a polygon) and the frame it is posed in: the shape's
-    /// centre and rotation (a wall segment's capsule is posed in world coordinates).
-    fn local(&self) -> Option<(Local, Vec2, f64)> {
+    /// The shape as parry's: posed at its centre and rotation (a wall segment's capsule in
+    /// world coordinates), or a polygon's vertices.
+    fn parry(&self) -> Parry<'_> {
         use parry::shape::{Ball, Capsule, Cuboid};
-        Some(match self {
+        let (shape, origin, angle) = match self {
             Shape::Disk { center, radius } => (Local::Ball(Ball::new(*radius)), *center, 0.0),
             Shape::Rect {
                 center,
@@ -101,17 +108,16 @@ impl Shape {
                 Vec2::zeros(),
                 0.0,
             ),
-            Shape::Polygon { .. } => return None,
-        })
+            Shape::Polygon { points } => return Parry::Polygon(points),
+        };
+        Parry::Posed(shape, origin, angle)
     }
 
     /// The boundary point nearest `p` and whether `p` lies inside.
     fn projection(&self, p: Vec2) -> (Vec2, bool) {
-        let Some((shape, origin, angle)) = self.local() else {
-            let Shape::Polygon { points } = self else {
-                unreachable!("only polygons have no single parry shape")
-            };
-            return polygon_projection(points, p);
+        let (shape, origin, angle) = match self.parry() {
+            Parry::Posed(shape, origin, angle) => (shape, origin, angle),
+            Parry::Polygon(points) => return polygon_projection(points, p),
         };
         let pl = to_frame(p - origin, angle);
         if let Local::Ball(ball) = &shape
@@ -173,11 +179,11 @@ impl Shape {
 
     /// Signed distance from `p` to the shape's boundary: negative inside.
     pub fn signed_distance(&self, p: Vec2) -> f64 {
-        match self.local() {
-            Some((shape, origin, angle)) => shape
+        match self.parry() {
+            Parry::Posed(shape, origin, angle) => shape
                 .query()
                 .distance_to_local_point(pv(to_frame(p - origin, angle)), false),
-            None => {
+            Parry::Polygon(_) => {
                 let (q, inside) = self.projection(p);
                 let d = (p - q).norm();
                 if inside { -d } else { d }
@@ -200,14 +206,9 @@ impl Shape {
     /// Closed outline for drawing: a polygon (the first point repeated at the end), each
     /// round end or disk in `segments` pieces.
     pub fn outline(&self, segments: usize) -> Vec<Vec2> {
-        let mut v: Vec<Vec2> = match self.local() {
-            None => {
-                let Shape::Polygon { points } = self else {
-                    unreachable!("only polygons have no single parry shape")
-                };
-                points.clone()
-            }
-            Some((shape, origin, angle)) => {
+        let mut v: Vec<Vec2> = match self.parry() {
+            Parry::Polygon(points) => points.to_vec(),
+            Parry::Posed(shape, origin, angle) => {
                 let n = segments.max(2) as u32;
                 let local = match &shape {
                     Local::Ball(s) => s.to_polyline(n.max(3)),
@@ -228,8 +229,8 @@ impl Shape {
     /// (parry's bounding box of the posed shape).
     pub fn aabb(&self) -> (Vec2, Vec2) {
         use parry::shape::Shape as _;
-        let aabb = match self.local() {
-            Some((shape, origin, angle)) => {
+        let aabb = match self.parry() {
+            Parry::Posed(shape, origin, angle) => {
                 let pose = parry::math::Pose::new(pv(origin), angle);
                 match &shape {
                     Local::Ball(s) => s.compute_aabb(&pose),
@@ -237,10 +238,7 @@ impl Shape {
                     Local::Capsule(s) => s.compute_aabb(&pose),
                 }
             }
-            None => {
-                let Shape::Polygon { points } = self else {
-                    unreachable!("only polygons have no single parry shape")
-                };
+            Parry::Polygon(points) => {
                 parry::bounding_volume::Aabb::from_points(points.iter().map(|q| pv(*q)))
             }
         };

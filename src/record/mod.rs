@@ -6,7 +6,8 @@
 //!   `world/trails` the recent path of each robot; `world/headings`, for differential-drive
 //!   robots, a triangle in each disk pointing where it faces;
 //! - `world/goal` (and `world/goal/threshold`, the circle of radius T); a moving goal's
-//!   `world/waypoints` (static); `world/obstacles/points` and `world/obstacles/areas` (static);
+//!   `world/waypoints` (static); `world/obstacles/points` and `world/obstacles/areas` (static),
+//!   and `world/obstacles/maps/K`, map K's occupied cells as an image placed by its transform;
 //! - `metrics/...`: every metric as a scalar series.
 //!
 //! Timelines: `step` (control steps) and `sim_time` (simulated seconds). The world is drawn
