@@ -235,7 +235,7 @@ impl Controller for GameController {
             obs,
             false,
             self.keep_estimates,
-            self.measure_gap && obs.step % self.gap_every.max(1) == 0,
+            self.measure_gap && obs.step.is_multiple_of(self.gap_every.max(1)),
         );
         Decision {
             velocity: super::velocity_towards(
