@@ -130,60 +130,8 @@ fn main() {
         })
         .collect();
 
-    // 1. Sensing as a run does it, on the map world.
-    let settings: [(&str, &[Shape]); 3] = [
-        ("map blocks", &blocks),
-        ("the same blocks as rectangles", &rects),
-        ("every cell a rectangle", &cells),
-    ];
-    let map_case = Case::new("map", blocks.clone(), range, w.team.radius, 7);
-    let points = &map_case.points;
-    let indices: Vec<Option<sensing::ObstacleIndex>> = settings
-        .iter()
-        .map(|(_, o)| {
-            (o.len() >= sensing::OBSTACLE_INDEX_FROM).then(|| sensing::ObstacleIndex::new(o, range))
-        })
-        .collect();
-    let observe = |k: usize, p: Vec2, obs: &mut gamenav::controller::Observation| {
-        sensing::observe_into(
-            &[p],
-            &[Vec2::zeros()],
-            &[],
-            settings[k].1,
-            indices[k].as_ref(),
-            0,
-            w.goal.at(0.0).0,
-            None,
-            range,
-            obs,
-        );
-    };
-    // The blocks sense the same points as the same rectangles.
-    let mut obs = gamenav::controller::Observation::default();
-    let mut sensed = [0usize; 3];
-    for &p in points {
-        observe(0, p, &mut obs);
-        let a = obs.obstacles.clone();
-        observe(1, p, &mut obs);
-        assert_eq!(a, obs.obstacles, "at {p:?}");
-        sensed[0] += a.len();
-        sensed[1] += obs.obstacles.len();
-        observe(2, p, &mut obs);
-        sensed[2] += obs.obstacles.len();
-    }
-    let mut times = vec![Vec::new(); settings.len()];
-    for round in 0..settings.len() * rounds {
-        let k = round % settings.len();
-        let start = std::time::Instant::now();
-        for _ in 0..repeats {
-            for &p in points {
-                observe(k, p, &mut obs);
-            }
-        }
-        times[k].push(start.elapsed().as_nanos() as f64 / (repeats * points.len()) as f64);
-    }
-
-    // 2. The lookups side by side.
+    // The obstacle sets and positions (the map's blocks first: section 1 senses from its
+    // positions too).
     let mut walls_rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let walls: Vec<Shape> = (0..400)
         .map(|_| {
@@ -249,6 +197,60 @@ fn main() {
         ),
         Case::new("400 walls at random angles", walls, 2.0, 0.2, 10),
     ];
+
+    // 1. Sensing as a run does it, on the map world.
+    let settings: [(&str, &[Shape]); 3] = [
+        ("map blocks", &blocks),
+        ("the same blocks as rectangles", &rects),
+        ("every cell a rectangle", &cells),
+    ];
+    let points = &cases[0].points;
+    let indices: Vec<Option<sensing::ObstacleIndex>> = settings
+        .iter()
+        .map(|(_, o)| {
+            (o.len() >= sensing::OBSTACLE_INDEX_FROM).then(|| sensing::ObstacleIndex::new(o, range))
+        })
+        .collect();
+    let observe = |k: usize, p: Vec2, obs: &mut gamenav::controller::Observation| {
+        sensing::observe_into(
+            &[p],
+            &[Vec2::zeros()],
+            &[],
+            settings[k].1,
+            indices[k].as_ref(),
+            0,
+            w.goal.at(0.0).0,
+            None,
+            range,
+            obs,
+        );
+    };
+    // The blocks sense the same points as the same rectangles.
+    let mut obs = gamenav::controller::Observation::default();
+    let mut sensed = [0usize; 3];
+    for &p in points {
+        observe(0, p, &mut obs);
+        let a = obs.obstacles.clone();
+        observe(1, p, &mut obs);
+        assert_eq!(a, obs.obstacles, "at {p:?}");
+        sensed[0] += a.len();
+        sensed[1] += obs.obstacles.len();
+        observe(2, p, &mut obs);
+        sensed[2] += obs.obstacles.len();
+    }
+    let mut times = vec![Vec::new(); settings.len()];
+    for round in 0..settings.len() * rounds {
+        let k = round % settings.len();
+        let start = std::time::Instant::now();
+        for _ in 0..repeats {
+            for &p in points {
+                observe(k, p, &mut obs);
+            }
+        }
+        times[k].push(start.elapsed().as_nanos() as f64 / (repeats * points.len()) as f64);
+    }
+
+    // 2. The lookups side by side.
     let (mut want, mut got) = (Vec::new(), Vec::new());
     for case in &cases {
         for &p in &case.points {

@@ -46,7 +46,7 @@ pub enum Shape {
 }
 
 /// `v` as parry's vector.
-fn pv(v: Vec2) -> parry::math::Vector {
+pub(crate) fn pv(v: Vec2) -> parry::math::Vector {
     parry::math::Vector::new(v.x, v.y)
 }
 

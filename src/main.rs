@@ -75,10 +75,10 @@ enum Command {
         #[arg(long)]
         no_record: bool,
         /// Measure the game's Nash gap only in the games of every N-th control step (it
-        /// never changes a decision; each measured game costs about a third more) [default:
-        /// 1, every game].
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "reproduce")]
-        gap_every: Option<u64>,
+        /// never changes a decision; each measured game costs about a third more); 1: every
+        /// game.
+        #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "reproduce")]
+        gap_every: u64,
         /// Run randomised instance K of the world (see `randomize` in the world file)
         /// instead of the file as written.
         #[arg(long, value_name = "K")]
@@ -567,7 +567,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                         steps,
                     );
                     let spec = gamenav::record::RunSpec {
-                        nash_gap_every: gap_every.unwrap_or(1),
+                        nash_gap_every: gap_every,
                         ..spec
                     };
                     (spec, w, None)

@@ -5,7 +5,7 @@
 //! point nearest to i (what a range sensor returns).
 
 use crate::controller::Observation;
-use crate::geom::{Shape, Vec2};
+use crate::geom::{Shape, Vec2, pv};
 
 /// A uniform grid over the robots' positions with cells one sensing distance wide: the
 /// robots within that distance of a point lie in its cell and the eight around it, so a
@@ -398,12 +398,13 @@ pub const OBSTACLE_INDEX_FROM: usize = 8;
 /// both on the same obstacles):
 /// - a uniform grid of sensing-distance cells, each listing every obstacle whose bounding
 ///   disk grown by the sensing distance touches it, when every obstacle is small (bounding
-///   radius within half the sensing distance): one hash lookup per query, the faster for
-///   many small obstacles (0.65-0.95x the BVH's time on 20 disks, 50 obstacles, 10,416 cells);
+///   radius within half the sensing distance): one hash lookup per query, which finds an
+///   empty cell at once among small, spread obstacles (the BVH took 1.39-1.54x its time on
+///   swarm_10k's 50 obstacles, and tied with it, 0.8-1.1x, on 20 disks and 10,416 cells);
 /// - parry's bounding-volume hierarchy over the obstacles' bounding boxes otherwise: a
 ///   long or large shape (a wall, a map block) enters only the boxes it overlaps where the
-///   grid would list it in every cell of its grown bounding disk (0.6-0.8x the grid's time
-///   on a map's blocks and a junction's walls).
+///   grid would list it in every cell of its grown bounding disk (0.56-0.91x the grid's
+///   time on a junction's walls and a map's blocks).
 pub enum ObstacleIndex {
     Grid {
         cell: f64,
@@ -413,11 +414,6 @@ pub enum ObstacleIndex {
         bvh: parry2d_f64::partitioning::Bvh,
         sensing_distance: f64,
     },
-}
-
-/// A parry vector.
-fn pv(v: Vec2) -> parry2d_f64::math::Vector {
-    parry2d_f64::math::Vector::new(v.x, v.y)
 }
 
 impl ObstacleIndex {

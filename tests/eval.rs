@@ -26,7 +26,8 @@ fn gamenav(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-fn eval(world: &Path, out: &Path, extra: &[&str]) {
+/// The arguments of the small evaluation of `world` into `out` the tests run, then `extra`.
+fn eval_args<'a>(world: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     let mut args = vec![
         "eval",
         "--worlds",
@@ -44,7 +45,11 @@ fn eval(world: &Path, out: &Path, extra: &[&str]) {
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    gamenav(&args);
+    args
+}
+
+fn eval(world: &Path, out: &Path, extra: &[&str]) {
+    gamenav(&eval_args(world, out, extra));
 }
 
 #[test]
@@ -572,26 +577,8 @@ fn the_gap_cadence_changes_only_the_gap_columns() {
         );
     }
     // Resuming with another cadence is another evaluation.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gamenav"))
-        .args([
-            "eval",
-            "--worlds",
-            w.to_str().unwrap(),
-            "--methods",
-            "game",
-            "greedy",
-            "random",
-            "--noise",
-            "0",
-            "0.1",
-            "--runs",
-            "3",
-            "--resume",
-            "--out",
-            fourth.to_str().unwrap(),
-            "--gap-every",
-            "2",
-        ])
+    let out = Command::new(env!("CARGO_BIN_EXE_gamenav"))
+        .args(eval_args(&w, &fourth, &["--resume", "--gap-every", "2"]))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2), "{out:?}");

@@ -7,6 +7,16 @@ use std::process::Command;
 
 use common::*;
 
+/// What a read-back script printed after `key` on its line (trimmed); panics, showing the
+/// output, without one.
+fn printed(out: &str, key: &str) -> String {
+    out.lines()
+        .find_map(|l| l.strip_prefix(key))
+        .unwrap_or_else(|| panic!("{key}: {out}"))
+        .trim()
+        .to_owned()
+}
+
 const READBACK: &str = r#"
 import sys, json
 from rerun.experimental import RrdReader
@@ -209,12 +219,7 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
             String::from_utf8_lossy(&out.stderr)
         );
         let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        let hash = text
-            .lines()
-            .find_map(|l| l.strip_prefix("trajectory hash"))
-            .expect("summary has a trajectory hash")
-            .trim()
-            .to_owned();
+        let hash = printed(&text, "trajectory hash");
         (text, hash)
     };
     let (_, original) = run(&[
@@ -232,7 +237,7 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
         rrd.to_str().unwrap(),
     ]);
     let text = tools.python(PROPERTIES_AND_COSTS, [&rrd]);
-    let spec = text.lines().find_map(|l| l.strip_prefix("SPEC ")).unwrap();
+    let spec = printed(&text, "SPEC ");
     let world_text = std::fs::read_to_string(&world).unwrap();
     let hash = format!(
         "{:016x}",
@@ -250,12 +255,8 @@ fn recordings_describe_their_run_and_reproduce_it_exactly() {
     ] {
         assert!(spec.contains(&want), "run properties lack {want:?}: {spec}");
     }
-    let costs: Vec<&str> = text
-        .lines()
-        .find_map(|l| l.strip_prefix("GOAL_COSTS "))
-        .unwrap()
-        .split(' ')
-        .collect();
+    let costs = printed(&text, "GOAL_COSTS ");
+    let costs: Vec<&str> = costs.split(' ').collect();
     assert_eq!(
         costs[0], "120",
         "one goal-cost value per decision frame: {text}"
@@ -323,13 +324,7 @@ fn a_differential_drive_recording_shows_headings_and_wheels() {
     let n = world.robot_count();
     record_world(world, None, &rrd, &mut []).unwrap();
     let out = tools.python(HEADINGS, [&rrd]);
-    let line = |key: &str| {
-        out.lines()
-            .find_map(|l| l.strip_prefix(key))
-            .unwrap_or_else(|| panic!("{key}: {out}"))
-            .trim()
-            .to_owned()
-    };
+    let line = |key: &str| printed(&out, key);
     assert_eq!(line("STRIPS"), n.to_string(), "{out}");
     let h: Vec<f64> = line("HEADINGS")
         .split_whitespace()
@@ -372,13 +367,7 @@ fn a_map_is_drawn_as_its_filled_cells() {
     let world = gamenav::world::load(&root().join("worlds/room_map.ron")).unwrap();
     record_world(world, Some(3), &rrd, &mut []).unwrap();
     let out = tools.python(MAP_IMAGE, [rrd.as_os_str(), png_out.as_os_str()]);
-    let line = |key: &str| {
-        out.lines()
-            .find_map(|l| l.strip_prefix(key))
-            .unwrap_or_else(|| panic!("{key}: {out}"))
-            .trim()
-            .to_owned()
-    };
+    let line = |key: &str| printed(&out, key);
     assert_eq!(line("IMAGES"), "1", "{out}");
     // Only blocks in this world: no outlines.
     assert_eq!(line("OUTLINES"), "0", "{out}");

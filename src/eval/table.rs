@@ -536,8 +536,8 @@ fn games_table(
     );
     s += &if plan.gap_every > 1 {
         format!(
-            " The Nash gap figures are over the games of every {}th control step (`--gap-every`; \
-             the gap never changes a decision).\n\n",
+            " The Nash gap figures are over the games of the control steps that are multiples of \
+             {} (`--gap-every`; the gap never changes a decision).\n\n",
             plan.gap_every
         )
     } else {

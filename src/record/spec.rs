@@ -73,7 +73,10 @@ impl RunSpec {
             self.noise,
             self.steps.map_or("the world's".into(), |s| s.to_string()),
             if self.nash_gap_every > 1 {
-                format!("in the games of every {}th step", self.nash_gap_every)
+                format!(
+                    "in the games of the steps that are multiples of {}",
+                    self.nash_gap_every
+                )
             } else {
                 "in every game".to_owned()
             },
