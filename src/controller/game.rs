@@ -310,10 +310,6 @@ impl Pick {
     }
 }
 
-/// How many of a best response's cheapest candidates are checked for the cheapest that meets
-/// every constraint before all of them are compared in full.
-const CHEAPEST_TRIED: usize = 6;
-
 /// How far inside a tau-disk a strategy may lie and still count as feasible (rounding of
 /// the computed circle crossings), m.
 const SLACK: f64 = 1e-9;
@@ -878,39 +874,12 @@ impl<'a> Game<'a> {
                 }
             }
         };
-        // The lexicographic choice puts the cheapest candidate that meets every constraint
-        // (the earliest of equal cost) first, whenever there is one: look for it among the
-        // few cheapest candidates, in order of cost, checking only their constraints. Only
-        // without one there (or with a cost that does not compare) does every candidate go
-        // through the full comparison, which finds the same one if it exists.
-        let mut cheapest_feasible = None;
-        if candidates.len() <= 64 && candidates.iter().all(|(_, c)| !c.is_nan()) {
-            let mut tried = 0u64;
-            for _ in 0..CHEAPEST_TRIED {
-                // The cheapest candidate not tried yet, the earliest of equal cost (`<`, so
-                // -0 equals 0 as in the full comparison).
-                let mut next: Option<usize> = None;
-                for (k, &(_, c)) in candidates.iter().enumerate() {
-                    if tried & (1 << k) == 0 && next.is_none_or(|b| c < candidates[b].1) {
-                        next = Some(k);
-                    }
-                }
-                let Some(k) = next else { break };
-                tried |= 1 << k;
-                let (y, c) = candidates[k];
-                if qs.iter().all(|q| meets(y, q)) {
-                    cheapest_feasible = Some((y, c));
-                    break;
-                }
-            }
-        }
-        match cheapest_feasible {
-            Some((y, c)) => pick.best = Some((y, 0.0, c)),
-            None => {
-                for &(y, c) in &candidates {
-                    consider(&mut pick, y, c);
-                }
-            }
+        // Every candidate goes through the comparison, in order. (Looking first among the
+        // cheapest few for one that meets every constraint, checking only its constraints,
+        // finds the same one when there is one, but costs more in crowded games than it
+        // saves: PERFORMANCE.md, 2026-12-18, session 3.)
+        for &(y, c) in &candidates {
+            consider(&mut pick, y, c);
         }
         scratch.candidates = candidates;
         let exact = h > 0.0 && !on_circle && pick.best.is_some_and(|(_, bv, _)| bv == 0.0);
