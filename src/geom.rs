@@ -183,8 +183,8 @@ impl Shape {
             Parry::Posed(shape, origin, angle) => shape
                 .query()
                 .distance_to_local_point(pv(to_frame(p - origin, angle)), false),
-            Parry::Polygon(_) => {
-                let (q, inside) = self.projection(p);
+            Parry::Polygon(points) => {
+                let (q, inside) = polygon_projection(points, p);
                 let d = (p - q).norm();
                 if inside { -d } else { d }
             }
