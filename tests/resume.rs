@@ -250,6 +250,35 @@ fn a_second_signal_ends_at_once_and_the_journal_still_resumes() {
 }
 
 #[test]
+fn resume_removes_the_temporary_files_a_killed_process_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = small_world(dir.path());
+    let whole = dir.path().join("whole");
+    ok(&eval_args(&w, &whole, 10, &[]));
+    let out = dir.path().join("killed");
+    let args = eval_args(&w, &out, 10, &[]);
+    let mut child = spawn(&args);
+    wait_for_runs(&mut child, &out, 2);
+    signal(&child, "-KILL");
+    let (ran, _) = finish(child);
+    assert_eq!(ran.code, None, "killed by the signal");
+    // What a process killed while writing its outputs leaves: the temporary files of a
+    // recording, of an atomically written file and of a figure.
+    std::fs::create_dir_all(out.join("figures")).unwrap();
+    for leftover in [
+        ".curves.rrd.4242.partial",
+        "runs.partial",
+        "figures/small.partial",
+    ] {
+        std::fs::write(out.join(leftover), b"half").unwrap();
+    }
+    let mut resume = args.clone();
+    resume.push("--resume".into());
+    ok(&resume);
+    assert_same_files(&whole, &out);
+}
+
+#[test]
 fn resume_refuses_a_directory_of_another_evaluation() {
     let dir = tempfile::tempdir().unwrap();
     let w = small_world(dir.path());

@@ -308,6 +308,7 @@ fn start(out: &Path, identity: &journal::Identity, resume: bool) -> anyhow::Resu
                 contents.torn
             );
         }
+        remove_temporaries(out)?;
         return Ok(Some(Start {
             journal: journal::Journal::append_to(&path, contents.valid)?,
             entries: contents.entries,
@@ -346,6 +347,27 @@ fn start(out: &Path, identity: &journal::Identity, resume: bool) -> anyhow::Resu
         journal: journal::Journal::create(&path, identity)?,
         entries: Vec::new(),
     }))
+}
+
+/// Removes the temporary files (`*.partial`) a process that was killed or ended by a second
+/// signal left in an evaluation's directory, its `figures/` and its `failures/`: whatever
+/// they held is written again by the resumed evaluation.
+fn remove_temporaries(out: &Path) -> anyhow::Result<()> {
+    for dir in [out.to_path_buf(), out.join("figures"), out.join("failures")] {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for entry in entries {
+            let path = entry
+                .with_context(|| format!("cannot list {}", dir.display()))?
+                .path();
+            if path.is_file() && path.extension().is_some_and(|e| e == "partial") {
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("cannot remove {}", path.display()))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Runs an evaluation and writes its files into `opts.out`.
