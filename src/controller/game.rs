@@ -877,7 +877,7 @@ impl<'a> Game<'a> {
         // Every candidate goes through the comparison, in order. (Comparing each as it is
         // made, without the buffer, and looking first among the cheapest few for one that
         // meets every constraint both find the same strategy, and both cost more
-        // instructions in crowded games: PERFORMANCE.md, 2026-12-18, session 3.)
+        // instructions in crowded games: see PERFORMANCE.md.)
         for &(y, c) in &candidates {
             consider(&mut pick, y, c);
         }

@@ -18,9 +18,8 @@ const OMEGA: f64 = 0.6;
 /// error (plain aggregation's known weakness); over-correcting makes up for much of it. The
 /// preconditioner stays symmetric positive definite for any positive scale (the correction
 /// is scale x P C P^T with C symmetric positive definite, so the cycle's error propagation
-/// stays below one in the A-norm). 1.8 cuts the LOBPCG iterations by a quarter to a third
-/// on large teams (PERFORMANCE.md; `cargo test --release --lib lambda2_preconditioners --
-/// --nocapture`).
+/// stays below one in the A-norm). 1.8 cuts the LOBPCG iterations on large teams (figures in
+/// PERFORMANCE.md; `cargo test --release --lib lambda2_preconditioners -- --nocapture`).
 const COARSE_CORRECTION: f64 = 1.8;
 
 /// A symmetric sparse matrix in compressed rows, with its diagonal apart.

@@ -1,12 +1,12 @@
 //! One helper thread for the short, frequent parallel sections of a step (internal to
 //! `sim`: [`super::schedule`] is its only user, and holds its only `unsafe` call).
 //!
-//! rayon's idle threads go to sleep some tens of microseconds after their last job, and
-//! waking one costs more than a small team's whole parallel section on a 2-core VM. A
-//! [`Crew`] keeps one helper thread that waits for work by spinning (with `spin_loop` hints,
-//! yielding now and then) for up to [`SPIN_FOR`] after its last job, then parks: a hand-off
-//! costs a few microseconds. The price is a second core kept busy while a run goes on.
-//! (Measurements: PERFORMANCE.md.)
+//! rayon's idle threads go to sleep soon after their last job, and waking one can cost more
+//! than a small team's whole parallel section. A [`Crew`] keeps one helper thread that waits
+//! for work by spinning (with `spin_loop` hints, yielding now and then) for up to
+//! [`SPIN_FOR`] after its last job, then parks: a hand-off to a spinning helper costs far
+//! less than waking a sleeping thread. The price is a second core kept busy while a run goes
+//! on. (What it saves: PERFORMANCE.md.)
 //!
 //! [`Crew::join`] is rayon's `join` with that helper: `a` runs on the calling thread, `b` on
 //! the helper, or on the caller if the helper has not taken it by the time `a` is done. So
