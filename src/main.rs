@@ -406,6 +406,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     configs,
                     runs,
                     gap_every,
+                    metrics: Vec::new(),
                 },
                 out: out.clone(),
                 jobs,
@@ -667,7 +668,8 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             };
             say(&summary.to_string());
             if let (Some(path), Some(row)) = (csv, row) {
-                let text = format!("{}\n{}\n", eval::table::HEADER, row.record().to_csv());
+                let record = row.record();
+                let text = format!("{}\n{}\n", record.header(), record.to_csv());
                 std::fs::write(&path, text)
                     .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
             }

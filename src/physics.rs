@@ -92,7 +92,7 @@ pub struct ContactReport {
 }
 
 /// A non-finite body that rapier quarantined.
-#[derive(Debug, thiserror::Error)]
+#[derive(Clone, Debug, thiserror::Error)]
 #[error("physics: robot {robot} went non-finite and was quarantined by rapier")]
 pub struct QuarantineError {
     pub robot: usize,

@@ -330,6 +330,7 @@ pub fn observe_into(
     obs: &mut Observation,
 ) {
     let p = positions[i];
+    obs.robot = i;
     obs.sensing_range = sensing_distance;
     obs.position = p;
     obs.velocity = velocities[i];
@@ -389,22 +390,20 @@ pub fn add_noise(obs: &mut Observation, noise: f64, rng: &mut impl rand::Rng) {
 }
 
 /// Number of obstacles from which sensing looks them up in an [`ObstacleIndex`] rather than
-/// checking each (measured in `benches/sensing.rs`: from 8 wall segments or 10 obstacles on,
-/// an index costs half to nine tenths of checking each).
+/// checking each: from about there, an index is the cheaper (`benches/sensing.rs` measures
+/// both; the figures are in PERFORMANCE.md).
 pub const OBSTACLE_INDEX_FROM: usize = 8;
 
 /// The fixed obstacles by place, built once per run: what a robot at a point may sense, in
 /// index order. Two structures, chosen by the obstacles' size (`benches/sensing.rs` measures
-/// both on the same obstacles):
+/// both on the same obstacles; the figures are in PERFORMANCE.md):
 /// - a uniform grid of sensing-distance cells, each listing every obstacle whose bounding
 ///   disk grown by the sensing distance touches it, when every obstacle is small (bounding
 ///   radius within half the sensing distance): one hash lookup per query, which finds an
-///   empty cell at once among small, spread obstacles (the BVH took 1.39-1.54x its time on
-///   swarm_10k's 50 obstacles, and tied with it, 0.8-1.1x, on 20 disks and 10,416 cells);
+///   empty cell at once among small, spread obstacles, where the BVH always descends;
 /// - parry's bounding-volume hierarchy over the obstacles' bounding boxes otherwise: a
 ///   long or large shape (a wall, a map block) enters only the boxes it overlaps where the
-///   grid would list it in every cell of its grown bounding disk (0.56-0.91x the grid's
-///   time on a junction's walls and a map's blocks).
+///   grid would list it in every cell of its grown bounding disk.
 pub enum ObstacleIndex {
     Grid {
         cell: f64,

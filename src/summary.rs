@@ -293,6 +293,20 @@ pub struct RunStats {
     /// bit-identical trajectories.
     pub trajectory_hash: u64,
     hash: Fnv1a,
+    /// The run's own metrics ([`crate::sim::Metric`]): each one's name, its value at the
+    /// last frame and its mean over the frames after the initial one.
+    pub extra: Vec<ExtraMetric>,
+}
+
+/// A run's own metric, folded ([`RunStats::extra`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExtraMetric {
+    /// The metric's name.
+    pub name: String,
+    /// Its value at the last frame.
+    pub last: f64,
+    /// Its mean over the frames after the initial one (NaN before any).
+    pub mean: f64,
 }
 
 impl RunStats {
@@ -316,6 +330,15 @@ impl RunStats {
         self.min_nearest_obstacle = self.min_nearest_obstacle.min(m.nearest_obstacle_min);
         if f.step == 0 {
             self.initial = *m;
+            self.extra = f
+                .extra
+                .iter()
+                .map(|(name, v)| ExtraMetric {
+                    name: name.clone(),
+                    last: *v,
+                    mean: f64::NAN,
+                })
+                .collect();
             return;
         }
         self.steps = f.step;
@@ -337,6 +360,14 @@ impl RunStats {
         upd(&mut a.nearest_obstacle_min, m.nearest_obstacle_min);
         upd(&mut a.distance_to_goal, m.distance_to_goal);
         upd(&mut a.mean_speed, m.mean_speed);
+        for (e, (_, v)) in self.extra.iter_mut().zip(f.extra) {
+            e.last = *v;
+            if self.frames == 1 {
+                e.mean = *v;
+            } else {
+                upd(&mut e.mean, *v);
+            }
+        }
         let c = f.contacts;
         let t = &mut self.contacts;
         t.robot_robot_pair_steps += c.robot_robot as u64;
@@ -535,6 +566,9 @@ impl fmt::Display for Summary {
             "  mean speed (m/s)      {:>12.3} {:>11.3}   (fastest robot seen: {:.3})",
             m.mean_speed, a.mean_speed, st.max_speed_seen
         )?;
+        for e in &st.extra {
+            writeln!(f, "  {:<21} {:>12.4} {:>11.4}", e.name, e.last, e.mean)?;
+        }
         let c = &st.contacts;
         writeln!(
             f,

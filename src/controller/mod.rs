@@ -12,6 +12,10 @@ use crate::geom::Vec2;
 /// What one robot knows when it decides: its own state, what it senses, the goal.
 #[derive(Clone, Debug)]
 pub struct Observation {
+    /// The robot's index in the team (0-based, the world file's order): which robot this
+    /// observation is of, for controllers that keep something per robot. Sensing gives no
+    /// neighbour's index (the robots are communication-free).
+    pub robot: usize,
     /// Range of the sensor this observation came from, m (infinite by default: everything
     /// given was sensed, and every robot senses every other). The game models its
     /// neighbours' sensing with it.
@@ -47,6 +51,7 @@ pub struct Observation {
 impl Default for Observation {
     fn default() -> Self {
         Self {
+            robot: 0,
             sensing_range: f64::INFINITY,
             position: Vec2::zeros(),
             velocity: Vec2::zeros(),
@@ -126,6 +131,60 @@ pub trait Controller: Send + Sync {
     /// `eval --gap-every` calls it; the game measures its Nash gap at the steps
     /// [`Observation::step`] a multiple of `steps`. Controllers without such diagnostics
     /// ignore it.
+    fn diagnose_every(&mut self, steps: u64) {
+        let _ = steps;
+    }
+}
+
+/// A controller of one robot that keeps state of its own (a filter, a plan, a learned
+/// policy's hidden state): a run makes one per robot ([`crate::sim::Builder::robot_controllers`])
+/// and calls it, `&mut`, only for its robot. Robots' controllers of one step may run on
+/// different threads (each on one), hence `Send`.
+pub trait RobotController: Send {
+    /// Decides this robot's velocity target; `rng` as in [`Controller::decide`].
+    fn decide(&mut self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision;
+
+    /// As [`Controller::diagnose_every`].
+    fn diagnose_every(&mut self, steps: u64) {
+        let _ = steps;
+    }
+}
+
+/// A boxed [`Controller`] serves as a [`RobotController`] (one controller per robot, each
+/// with its own state, from a factory that makes shared-style controllers).
+impl<C: Controller + ?Sized> RobotController for Box<C> {
+    fn decide(&mut self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision {
+        (**self).decide(obs, rng)
+    }
+
+    fn diagnose_every(&mut self, steps: u64) {
+        (**self).diagnose_every(steps)
+    }
+}
+
+/// Each robot's own random stream for one step, handed to [`TeamController::decide_all`]:
+/// the same streams a [`Controller`] is given robot by robot.
+pub trait RobotRngs {
+    /// Robot `robot`'s stream for this step.
+    fn robot(&mut self, robot: usize) -> &mut dyn rand::RngCore;
+}
+
+/// Decides for the whole team in one call: what a batched neural policy or a callback into
+/// another language needs ([`crate::sim::Builder::team_controller`]).
+pub trait TeamController: Send {
+    /// The method's name in summaries, `runs.csv` and recordings (no commas or spaces).
+    fn name(&self) -> &str;
+
+    /// Decides for the robots of `observations` (each names its robot,
+    /// [`Observation::robot`], in increasing order; robots driven from outside this step
+    /// are left out): one decision per observation, in the same order.
+    fn decide_all(
+        &mut self,
+        observations: &[Observation],
+        rngs: &mut dyn RobotRngs,
+    ) -> Vec<Decision>;
+
+    /// As [`Controller::diagnose_every`].
     fn diagnose_every(&mut self, steps: u64) {
         let _ = steps;
     }

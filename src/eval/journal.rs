@@ -138,10 +138,16 @@ pub(super) fn read(path: &Path) -> Result<Contents, BadInput> {
         .next()
         .and_then(Identity::decode)
         .ok_or_else(|| bad("its header record is damaged".into()))?;
+    // The user's metrics' columns follow the built-in ones in each record.
+    let metrics: Vec<String> = identity
+        .plan
+        .lines()
+        .filter_map(|l| l.strip_prefix("metric ").map(str::to_owned))
+        .collect();
     let entries = frames
         .enumerate()
         .map(|(k, payload)| {
-            decode_run(payload).map_err(|e| bad(format!("record {}: {e:#}", k + 1)))
+            decode_run(payload, &metrics).map_err(|e| bad(format!("record {}: {e:#}", k + 1)))
         })
         .collect::<Result<_, _>>()?;
     Ok(Contents {
@@ -251,10 +257,10 @@ pub(super) fn encode_run(index: usize, run: &RunOutput) -> Vec<u8> {
     out
 }
 
-fn decode_run(mut b: &[u8]) -> anyhow::Result<Entry> {
+fn decode_run(mut b: &[u8], metrics: &[String]) -> anyhow::Result<Entry> {
     let short = || anyhow::anyhow!("cut short");
     let index = get_u64(&mut b).ok_or_else(short)? as usize;
-    let record: RunRecord = RunRecord::from_csv(&get_str(&mut b).ok_or_else(short)?)?;
+    let record: RunRecord = RunRecord::from_csv_with(&get_str(&mut b).ok_or_else(short)?, metrics)?;
     let n = get_u32(&mut b).ok_or_else(short)?;
     let contacts = (0..n)
         .map(|_| {

@@ -58,6 +58,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         })
         .map(str::to_owned)
         .collect();
+    if let Some(m) = plan.metrics.first() {
+        return Err(BadInput(format!(
+            "{}: the evaluation measured metrics of its own (metric {}): merge does not read their columns yet; run it unsharded",
+            dirs[0].join("plan.txt").display(),
+            m.name
+        ))
+        .into());
+    }
     let keys = plan.keys();
     let paths = plan.setting_paths();
     let variants = plan.variant_count();

@@ -18,7 +18,8 @@ pub mod table;
 pub use curves::{CURVE_METRICS, Curves, Sums};
 pub use merge::merge;
 pub use plan::{
-    Config, ControllerFactory, GAP_EVERY, PAPER_WORLDS, Plan, RunKey, Shard, fmt_num, paper_configs,
+    Config, ControllerFactory, GAP_EVERY, MetricFactory, MetricSpec, PAPER_WORLDS, Plan, RunKey,
+    Shard, fmt_num, paper_configs,
 };
 pub use rows::{BadInput, CURVE_SUMS_HEADER, ContactKind, ContactRow, CurveSumRow};
 pub use run::{
@@ -28,4 +29,4 @@ pub use run::{
 
 use outputs::{Partial, Results, write_outputs};
 use run::{read_texts, variant_worlds};
-pub use table::RunRecord;
+pub use table::{HEADER, RunRecord};

@@ -143,10 +143,14 @@ pub(super) fn write_outputs(
     let paths = r.plan.setting_paths();
     let keys = r.plan.keys();
     // runs.csv, in run-list order.
-    let mut runs = CsvText::with_settings(table::HEADER, &paths);
+    let mut runs = CsvText::with_settings(&r.plan.runs_header(), &paths);
     for (rec, key) in r.records.iter().zip(&keys) {
         if let Some(rec) = rec {
             runs.row_with(rec, &r.variants[key.variant])?;
+            // The user's metrics, after the built-in columns.
+            for e in &rec.extra {
+                runs.push_tail(&format!(",{},{}", fmt_num(e.last), fmt_num(e.mean)));
+            }
         }
     }
     write_atomically(&out.join("runs.csv"), &runs.finish()?)?;

@@ -14,6 +14,61 @@ use crate::world::set::Setting;
 pub type ControllerFactory =
     std::sync::Arc<dyn Fn(&World) -> Box<dyn crate::controller::Controller> + Send + Sync>;
 
+/// Makes one run's instance of a user's metric ([`crate::sim::Metric`]) for its world.
+pub type MetricFactory =
+    std::sync::Arc<dyn Fn(&World) -> Box<dyn crate::sim::Metric> + Send + Sync>;
+
+/// A metric of the library's user measured in every run of an evaluation: its name (the
+/// `NAME_final` and `NAME_mean` columns of `runs.csv`) and how to make it.
+#[derive(Clone)]
+pub struct MetricSpec {
+    /// The metric's name ([`crate::sim::Metric::name`] of what `factory` makes).
+    pub name: String,
+    /// Makes it; `None` in a plan read back from `plan.txt`.
+    factory: Option<MetricFactory>,
+}
+
+impl std::fmt::Debug for MetricSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MetricSpec")
+            .field("name", &self.name)
+            .finish()
+    }
+}
+
+impl MetricSpec {
+    /// The metric called `name` (see [`crate::sim::check_metric_name`]), made by `make`
+    /// for each run's world.
+    pub fn new(
+        name: &str,
+        make: impl Fn(&World) -> Box<dyn crate::sim::Metric> + Send + Sync + 'static,
+    ) -> anyhow::Result<Self> {
+        crate::sim::check_metric_name(name)?;
+        Ok(Self {
+            name: name.to_owned(),
+            factory: Some(std::sync::Arc::new(make)),
+        })
+    }
+
+    /// The metric for a run of `world`; errors if it is not called as the spec says.
+    pub fn make(&self, world: &World) -> anyhow::Result<Box<dyn crate::sim::Metric>> {
+        let Some(f) = &self.factory else {
+            bail!(
+                "metric {} has no factory (a plan read back from plan.txt)",
+                self.name
+            )
+        };
+        let m = f(world);
+        anyhow::ensure!(
+            m.name() == self.name,
+            "metric {:?} is made as one called {:?}",
+            self.name,
+            m.name()
+        );
+        Ok(m)
+    }
+}
+
 /// One compared configuration: a controller at a sensor-noise level.
 #[derive(Clone)]
 pub struct Config {
@@ -151,10 +206,13 @@ pub struct Plan {
     /// of this ([`crate::controller::Controller::diagnose_every`]): [`GAP_EVERY`] by
     /// default, 1 for every game. It changes no trajectory, only the gap columns.
     pub gap_every: u64,
+    /// Metrics of the library's user, measured in every run: two `runs.csv` columns each
+    /// (`NAME_final`, `NAME_mean`), after the built-in ones. Empty by default.
+    pub metrics: Vec<MetricSpec>,
 }
 
 /// The evaluation's default [`Plan::gap_every`]: the Nash gap of every 4th step's games,
-/// which keeps its cost in `eval --paper` under 10% (PERFORMANCE.md, 2026-12-18).
+/// which keeps its cost in `eval --paper` under 10% (see PERFORMANCE.md).
 pub const GAP_EVERY: u64 = 4;
 
 /// One run of the plan.
@@ -176,7 +234,29 @@ impl Plan {
             configs,
             runs,
             gap_every: GAP_EVERY,
+            metrics: Vec::new(),
         }
+    }
+
+    /// The plan with `metric` measured in every run too; errors if its name is taken.
+    pub fn with_metric(mut self, metric: MetricSpec) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            !self.metrics.iter().any(|m| m.name == metric.name),
+            "metric {:?} is given twice",
+            metric.name
+        );
+        self.metrics.push(metric);
+        Ok(self)
+    }
+
+    /// The header of `runs.csv` without setting columns: [`super::table::HEADER`], then
+    /// each user metric's two columns.
+    pub fn runs_header(&self) -> String {
+        let mut h = super::table::HEADER.to_owned();
+        for m in &self.metrics {
+            h += &format!(",{0}_final,{0}_mean", m.name);
+        }
+        h
     }
 
     /// The values of the settings in each variant: the product of the settings' values,
@@ -312,6 +392,9 @@ impl Plan {
         }
         s += &format!("runs {}\n", self.runs);
         s += &format!("nash_gap_every {}\n", self.gap_every);
+        for m in &self.metrics {
+            s += &format!("metric {}\n", m.name);
+        }
         s
     }
 
@@ -355,6 +438,10 @@ impl Plan {
                 }),
                 ["runs", r] => plan.runs = r.parse()?,
                 ["nash_gap_every", k] => plan.gap_every = k.parse()?,
+                ["metric", name] => plan.metrics.push(MetricSpec {
+                    name: (*name).to_owned(),
+                    factory: None,
+                }),
                 ["partial", _, "of", _, "runs"] => {}
                 _ => bail!("unreadable plan line {line:?}"),
             }

@@ -223,6 +223,13 @@ impl CsvText {
         Ok(())
     }
 
+    /// Appends `text` to the last row, before its newline.
+    pub fn push_tail(&mut self, text: &str) {
+        let newline = self.out.pop();
+        self.out.extend_from_slice(text.as_bytes());
+        self.out.extend(newline);
+    }
+
     /// The file's bytes.
     pub fn finish(self) -> anyhow::Result<Vec<u8>> {
         Ok(self.out)
@@ -239,6 +246,32 @@ pub(crate) fn to_line(row: &impl Serialize) -> String {
     let mut bytes = w.into_inner().expect("a row serialises to memory");
     bytes.pop();
     String::from_utf8(bytes).expect("CSV of UTF-8 fields is UTF-8")
+}
+
+/// One CSV line split into its fields but the last `k` (again as a CSV line) and those.
+pub(crate) fn split_tail(line: &str, k: usize) -> anyhow::Result<(String, Vec<String>)> {
+    let mut fields = csv::StringRecord::new();
+    csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_reader(line.as_bytes())
+        .read_record(&mut fields)?;
+    anyhow::ensure!(
+        fields.len() >= k,
+        "{} fields where at least {k} were expected",
+        fields.len()
+    );
+    let cut = fields.len() - k;
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    w.write_record(fields.iter().take(cut))?;
+    let mut bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+    bytes.pop();
+    Ok((
+        String::from_utf8(bytes)?,
+        fields.iter().skip(cut).map(str::to_owned).collect(),
+    ))
 }
 
 /// One CSV line read back as a row; the error names the column.

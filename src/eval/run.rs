@@ -116,7 +116,7 @@ pub struct RunOutput {
 
 /// Runs one (world instance, configuration) without recording.
 pub fn run_one(world: &World, instance: u64, config: &Config) -> anyhow::Result<RunOutput> {
-    run_until(world, instance, config, super::GAP_EVERY, None)?
+    run_until(world, instance, config, super::GAP_EVERY, &[], None)?
         .context("the run was stopped without a stop token")
 }
 
@@ -126,6 +126,7 @@ fn run_until(
     instance: u64,
     config: &Config,
     gap_every: u64,
+    metrics: &[super::MetricSpec],
     stop: Option<&StopToken>,
 ) -> anyhow::Result<Option<RunOutput>> {
     let w = world.instance(instance).map_err(anyhow::Error::msg)?;
@@ -136,10 +137,17 @@ fn run_until(
     };
     let mut controller = config.controller(&w)?;
     controller.diagnose_every(gap_every);
+    let made = metrics
+        .iter()
+        .map(|m| m.make(&w))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let mut sim = Simulation::builder(w)
         .controller(controller)
         .noise(config.noise)
         .observer(&mut obs);
+    for m in made {
+        sim = sim.metric(m);
+    }
     if let Some(token) = stop {
         sim = sim.stop_token(token.clone());
     }
@@ -489,6 +497,7 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
                 key.instance,
                 config,
                 opts.plan.gap_every,
+                &opts.plan.metrics,
                 opts.stop.as_ref(),
             )
             .and_then(|run| {
@@ -666,11 +675,20 @@ fn record_failures(
                 let mut controller = config.controller(&w)?;
                 controller.diagnose_every(opts.plan.gap_every);
                 let mut stats = RowObserver::new();
+                let made = opts
+                    .plan
+                    .metrics
+                    .iter()
+                    .map(|m| m.make(&w))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
                 let mut sim = Simulation::builder(w)
                     .controller(controller)
                     .noise(config.noise)
                     .observer(&mut stats)
                     .observer(&mut recorder);
+                for m in made {
+                    sim = sim.metric(m);
+                }
                 if let Some(token) = &opts.stop {
                     sim = sim.stop_token(token.clone());
                 }

@@ -114,6 +114,10 @@ pub struct RunRecord {
     pub gate_crossings: Option<u64>,
     #[serde(serialize_with = "super::rows::opt_num")]
     pub flow_rate: Option<f64>,
+    /// The run's own metrics ([`crate::sim::Metric`]), in the plan's order: each one's
+    /// name, final value and mean (the last columns of `runs.csv`).
+    #[serde(skip)]
+    pub extra: Vec<crate::summary::ExtraMetric>,
 }
 
 impl RunRecord {
@@ -165,6 +169,7 @@ impl RunRecord {
             timeout: false,
             gate_crossings: None,
             flow_rate: None,
+            extra: Vec::new(),
         }
     }
 
@@ -224,19 +229,64 @@ impl RunRecord {
             timeout: !reached && s.steps >= max_steps,
             gate_crossings: nav.gate_crossings(),
             flow_rate: nav.flow_rate(),
+            extra: s.extra.clone(),
             ..Self::new(world, instance, method, noise)
         }
     }
 
-    /// The row, in [`HEADER`]'s column order; numbers in their shortest exact form.
+    /// The row, in [`HEADER`]'s column order, then the run's own metrics (final, mean);
+    /// numbers in their shortest exact form.
     pub fn to_csv(&self) -> String {
-        super::rows::to_line(self)
+        let mut line = super::rows::to_line(self);
+        for e in &self.extra {
+            line.push(',');
+            line += &fmt_num(e.last);
+            line.push(',');
+            line += &fmt_num(e.mean);
+        }
+        line
     }
 
-    /// Reads a row written by [`Self::to_csv`]; the error names the column that does not
-    /// parse as its type.
+    /// The header of this record's row: [`HEADER`], then two columns per own metric.
+    pub fn header(&self) -> String {
+        let mut h = HEADER.to_owned();
+        for e in &self.extra {
+            h += &format!(",{0}_final,{0}_mean", e.name);
+        }
+        h
+    }
+
+    /// Reads a row written by [`Self::to_csv`] without metrics of the user's; the error
+    /// names the column that does not parse as its type.
     pub fn from_csv(line: &str) -> anyhow::Result<Self> {
-        super::rows::from_line(line, HEADER)
+        Self::from_csv_with(line, &[])
+    }
+
+    /// Reads a row written by [`Self::to_csv`] with the user's metrics `metrics` (their
+    /// names, in order).
+    pub fn from_csv_with(line: &str, metrics: &[String]) -> anyhow::Result<Self> {
+        if metrics.is_empty() {
+            return super::rows::from_line(line, HEADER);
+        }
+        let (fixed, extra) = super::rows::split_tail(line, 2 * metrics.len())?;
+        let mut r: Self = super::rows::from_line(&fixed, HEADER)?;
+        for (k, name) in metrics.iter().enumerate() {
+            let value = |j: usize| -> anyhow::Result<f64> {
+                let text = &extra[2 * k + j];
+                text.parse().map_err(|_| {
+                    anyhow::anyhow!(
+                        "column {name}_{}: {text:?} is not a number",
+                        ["final", "mean"][j]
+                    )
+                })
+            };
+            r.extra.push(crate::summary::ExtraMetric {
+                name: name.clone(),
+                last: value(0)?,
+                mean: value(1)?,
+            });
+        }
+        Ok(r)
     }
 }
 

@@ -29,6 +29,21 @@ pub struct Metrics {
     pub reached: bool,
 }
 
+impl Metrics {
+    /// Visits the named values, in this order: `cohesion`, `connectivity`,
+    /// `nearest_obstacle_mean`, `nearest_obstacle_min`, `distance_to_goal`, `mean_speed`,
+    /// `reached` (1 or 0).
+    pub fn values(&self, visit: &mut dyn FnMut(&'static str, f64)) {
+        visit("cohesion", self.cohesion);
+        visit("connectivity", self.connectivity);
+        visit("nearest_obstacle_mean", self.nearest_obstacle_mean);
+        visit("nearest_obstacle_min", self.nearest_obstacle_min);
+        visit("distance_to_goal", self.distance_to_goal);
+        visit("mean_speed", self.mean_speed);
+        visit("reached", if self.reached { 1.0 } else { 0.0 });
+    }
+}
+
 /// Computes a frame's metrics, keeping what helps the next frame (the previous Fiedler
 /// vector, the previous frame's sort orders): the answers do not depend on that state, only
 /// the time they take.

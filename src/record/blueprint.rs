@@ -29,6 +29,11 @@ pub fn robot_color(i: usize) -> rerun::Color {
 /// second tabs (the world with every robot's strategy, estimates and sensing disk, and the
 /// robots' cost terms), hidden until their tab is opened.
 pub fn blueprint() -> Blueprint {
+    blueprint_with_user_metrics(false)
+}
+
+/// [`blueprint`], with a plot of the run's own metrics (`/metrics/user`) when `user`.
+pub fn blueprint_with_user_metrics(user: bool) -> Blueprint {
     let plot = |title: &str, origin: &str| TimeSeriesView::new(title).with_origin(origin).into();
     // The robots' velocity arrows start at the robots: their origins are the robots'
     // positions, mapped in the viewer rather than written twice per frame.
@@ -64,7 +69,8 @@ pub fn blueprint() -> Blueprint {
             ])
             .into(),
             Tabs::new([
-                Grid::new([
+                Grid::new(
+                    [
                     plot("Cohesion: mean pairwise distance (m)", "/metrics/cohesion"),
                     plot("Connectivity: 100·λ2/N (%)", "/metrics/connectivity"),
                     plot("Nearest obstacle (m)", "/metrics/nearest_obstacle"),
@@ -73,7 +79,10 @@ pub fn blueprint() -> Blueprint {
                     plot("Method's reported values", "/metrics/method"),
                     plot("Nash gap of the games", "/metrics/method/nash_gap"),
                     plot("Estimation error (m)", "/metrics/estimation"),
-                ])
+                    ]
+                    .into_iter()
+                    .chain(user.then(|| plot("Your metrics", "/metrics/user"))),
+                )
                 .with_grid_columns(2)
                 .with_name("Team metrics")
                 .into(),

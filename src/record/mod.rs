@@ -772,6 +772,20 @@ impl Drop for Recorder {
 }
 
 impl Observer for Recorder {
+    /// A run with metrics of its own gets a plot of them (`metrics/user`) in the layout.
+    fn on_start(&mut self, run: &RunInfo) -> anyhow::Result<()> {
+        if !run.metrics.is_empty() {
+            blueprint::blueprint_with_user_metrics(true).send(
+                &self.rec,
+                rerun::blueprint::BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )?;
+        }
+        Ok(())
+    }
+
     fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
         self.record_frame(run.world, f)?;
         Ok(Flow::Continue)
@@ -895,6 +909,9 @@ impl Recorder {
         self.scalar("metrics/distance_to_goal/centroid", m.distance_to_goal);
         self.scalar("metrics/reached", if m.reached { 1.0 } else { 0.0 });
         self.scalar("metrics/mean_speed", m.mean_speed);
+        for (name, v) in f.extra {
+            self.scalar(&format!("metrics/user/{name}"), *v);
+        }
         let c = f.contacts;
         self.scalar("metrics/contacts/robot_robot", c.robot_robot as f64);
         self.scalar("metrics/contacts/robot_obstacle", c.robot_obstacle as f64);

@@ -26,14 +26,15 @@ mod step;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::controller::{Controller, Decision, Method};
+use crate::controller::{Controller, Decision, Method, RobotController, TeamController};
 use crate::geom::Vec2;
 use crate::metrics::Metrics;
-use crate::physics::{ContactReport, Physics, QuarantineError};
+use crate::physics::{ContactReport, QuarantineError};
 use crate::sensing;
 use crate::world::World;
 
 pub use schedule::Schedule;
+use step::Core;
 
 /// One finished control step (frame 0 is the initial state, before any decision).
 #[derive(Clone, Debug)]
@@ -70,9 +71,21 @@ pub struct Frame<'a> {
     /// neighbour) pair, grouped by robot (empty for frame 0 and for methods that estimate
     /// nothing): see [`crate::metrics::estimation`].
     pub estimates: &'a [crate::metrics::estimation::EstimateError],
+    /// The values of the run's [`Metric`]s at this frame, named, in the order they were
+    /// added.
+    pub extra: &'a [(String, f64)],
 }
 
 impl Frame<'_> {
+    /// Visits every named metric of this frame: the built-in [`Metrics`]
+    /// ([`Metrics::values`]), then the run's own ([`Frame::extra`]).
+    pub fn metric_values(&self, visit: &mut dyn FnMut(&str, f64)) {
+        self.metrics.values(&mut |n, v| visit(n, v));
+        for (n, v) in self.extra {
+            visit(n, *v);
+        }
+    }
+
     /// Mean and max over this frame's pairs of the estimation errors, if any pair had one.
     pub fn estimation(&self) -> Option<crate::metrics::estimation::EstimationStats> {
         crate::metrics::estimation::EstimationStats::of(self.estimates)
@@ -90,6 +103,8 @@ pub struct RunInfo<'a> {
     pub noise: f64,
     /// The run's step limit.
     pub max_steps: u64,
+    /// The names of the run's [`Metric`]s, in [`Frame::extra`]'s order.
+    pub metrics: &'a [String],
 }
 
 /// What an observer wants after a frame.
@@ -247,23 +262,93 @@ impl StopToken {
     }
 }
 
-/// Builds and runs a simulation (see the module docs). The defaults: the world's own method,
-/// no sensor noise, the world's step limit, no observers, [`Schedule::Auto`].
+/// What decides for the robots of a run: one shared [`Controller`], a [`RobotController`]
+/// per robot, or a [`TeamController`] for the whole team.
+pub(crate) enum Deciders {
+    Shared(Box<dyn Controller>),
+    PerRobot {
+        name: String,
+        robots: Vec<std::sync::Mutex<Box<dyn RobotController>>>,
+    },
+    Team(Box<dyn TeamController>),
+}
+
+impl Deciders {
+    fn name(&self) -> &str {
+        match self {
+            Deciders::Shared(c) => c.name(),
+            Deciders::PerRobot { name, .. } => name,
+            Deciders::Team(t) => t.name(),
+        }
+    }
+}
+
+/// An observer the run borrows, or one it owns.
+enum Watcher<'o> {
+    Borrowed(&'o mut dyn Observer),
+    Owned(Box<dyn Observer + 'o>),
+}
+
+impl Watcher<'_> {
+    fn get(&mut self) -> &mut dyn Observer {
+        match self {
+            Watcher::Borrowed(o) => &mut **o,
+            Watcher::Owned(o) => &mut **o,
+        }
+    }
+}
+
+/// A metric of the library's user (or a new one of the crate's): a named value of every
+/// frame. Added with [`Builder::metric`], it is measured after the built-in
+/// [`Metrics`] and reaches every observer in [`Frame::extra`] (and
+/// [`Frame::metric_values`]): the run summary prints it (final and mean), the recording
+/// plots it (under `metrics/user/NAME`), and `run --csv` / `eval` write it as the
+/// `NAME_final` and `NAME_mean` columns of `runs.csv` (see `examples/custom_metric.rs`).
+pub trait Metric: Send {
+    /// The value's name: letters, digits and `_`, not a built-in metric's (it names CSV
+    /// columns and an entity path).
+    fn name(&self) -> &str;
+
+    /// The value at `frame` (the frame's [`Frame::extra`] is empty here). A metric may keep
+    /// state between frames (frame 0 comes first).
+    fn measure(&mut self, run: &RunInfo, frame: &Frame) -> f64;
+}
+
+/// Whether `name` may name a user's [`Metric`].
+pub fn check_metric_name(name: &str) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'),
+        "metric name {name:?}: use letters, digits and '_' only (it names CSV columns)"
+    );
+    let mut builtin = false;
+    Metrics::default().values(&mut |n, _| builtin |= n == name);
+    anyhow::ensure!(
+        !builtin && !crate::eval::HEADER.split(',').any(|c| c.starts_with(name)),
+        "metric name {name:?} is taken by a built-in metric or a runs.csv column"
+    );
+    Ok(())
+}
+
+/// Builds a simulation (see the module docs): [`Builder::build`] for one to step through,
+/// [`Builder::run`] to run it to its end. The defaults: the world's own method, no sensor
+/// noise, the world's step limit, no observers, no extra metrics, [`Schedule::Auto`].
 pub struct Builder<'o> {
     world: World,
-    controller: Option<Box<dyn Controller>>,
+    deciders: Option<Deciders>,
     noise: f64,
     steps: Option<u64>,
-    observers: Vec<&'o mut dyn Observer>,
+    observers: Vec<Watcher<'o>>,
+    metrics: Vec<Box<dyn Metric>>,
     schedule: Schedule,
     stop: Option<StopToken>,
+    diagnose_every: Option<u64>,
 }
 
 impl<'o> Builder<'o> {
     /// Runs the robots with `controller` (any [`Controller`]; [`Method::controller`] makes
     /// the paper's).
     pub fn controller(mut self, controller: Box<dyn Controller>) -> Self {
-        self.controller = Some(controller);
+        self.deciders = Some(Deciders::Shared(controller));
         self
     }
 
@@ -271,6 +356,30 @@ impl<'o> Builder<'o> {
     pub fn method(self, method: Method) -> Self {
         let c = method.controller(&self.world);
         self.controller(c)
+    }
+
+    /// Runs each robot with its own controller, `make(robot)` for robots 0..N, called
+    /// `name` in the outputs: for controllers that keep state per robot.
+    pub fn robot_controllers(
+        mut self,
+        name: &str,
+        mut make: impl FnMut(usize) -> Box<dyn RobotController>,
+    ) -> Self {
+        let robots = (0..self.world.robot_count())
+            .map(|i| std::sync::Mutex::new(make(i)))
+            .collect();
+        self.deciders = Some(Deciders::PerRobot {
+            name: name.to_owned(),
+            robots,
+        });
+        self
+    }
+
+    /// Runs the team with `controller`, which decides for every robot of a step in one
+    /// call.
+    pub fn team_controller(mut self, controller: Box<dyn TeamController>) -> Self {
+        self.deciders = Some(Deciders::Team(controller));
+        self
     }
 
     /// Sensor noise: the standard deviation of each sensed position, per axis, as a
@@ -282,7 +391,19 @@ impl<'o> Builder<'o> {
 
     /// Adds an observer; observers see each frame in the order they were added.
     pub fn observer(mut self, observer: &'o mut dyn Observer) -> Self {
-        self.observers.push(observer);
+        self.observers.push(Watcher::Borrowed(observer));
+        self
+    }
+
+    /// Adds an observer the simulation owns (and drops with it).
+    pub fn boxed_observer(mut self, observer: Box<dyn Observer + 'o>) -> Self {
+        self.observers.push(Watcher::Owned(observer));
+        self
+    }
+
+    /// Adds a [`Metric`], measured at every frame after the built-in ones.
+    pub fn metric(mut self, metric: Box<dyn Metric>) -> Self {
+        self.metrics.push(metric);
         self
     }
 
@@ -304,40 +425,510 @@ impl<'o> Builder<'o> {
         self
     }
 
+    /// Asks the controller (each robot's, with per-robot controllers) to compute its costly
+    /// diagnostics only every `steps` control steps ([`Controller::diagnose_every`]).
+    pub fn diagnose_every(mut self, steps: u64) -> Self {
+        self.diagnose_every = Some(steps);
+        self
+    }
+
+    /// The simulation at its initial frame (frame 0), which every observer has been shown
+    /// (after its [`Observer::on_start`]), ready for [`Simulation::step`]. Errors when a
+    /// metric's name is taken or repeated, or an observer fails to start or to take frame 0
+    /// (the observers are then finished with that failure).
+    pub fn build(self) -> anyhow::Result<Simulation<'o>> {
+        let mut sim = self.start()?;
+        match sim.failure.take() {
+            None => Ok(sim),
+            Some(e) => {
+                let text = anyhow::anyhow!("{e}");
+                sim.finish_with(e)?;
+                Err(text)
+            }
+        }
+    }
+
     /// Runs to the step limit, the goal (if the world stops there), a stop or a failure.
     /// Errors only when an observer fails to start or finish; how the run itself ended is
     /// [`Outcome::end`].
     pub fn run(self) -> anyhow::Result<Outcome> {
+        self.start()?.run()
+    }
+
+    /// The simulation with its observers started and shown frame 0; an observer's failure
+    /// at frame 0 is kept as the simulation's failure.
+    fn start(self) -> anyhow::Result<Simulation<'o>> {
         let Builder {
             world,
-            controller,
+            deciders,
             noise,
             steps,
-            mut observers,
+            observers,
+            metrics,
             schedule,
             stop,
+            diagnose_every,
         } = self;
-        let controller = match controller {
-            Some(c) => c,
-            None => world.method.controller(&world),
+        let mut names: Vec<String> = Vec::with_capacity(metrics.len());
+        for m in &metrics {
+            let name = m.name();
+            check_metric_name(name)?;
+            anyhow::ensure!(
+                !names.iter().any(|n| n == name),
+                "metric name {name:?} is given twice"
+            );
+            names.push(name.to_owned());
+        }
+        let deciders = match deciders {
+            Some(d) => d,
+            None => Deciders::Shared(world.method.controller(&world)),
         };
         let max_steps = steps.unwrap_or(world.max_steps);
         let start = std::time::Instant::now();
-        let mut sim = Simulation::new(world, controller, noise, max_steps, stop);
-        let world = sim.world.clone();
-        let name = sim.controller.name().to_owned();
-        let info = RunInfo {
-            world: &world,
-            controller: &name,
-            noise,
-            max_steps,
-        };
-        for o in observers.iter_mut() {
-            o.on_start(&info)?;
+        let name = deciders.name().to_owned();
+        let mut core = Core::new(world, deciders, noise, max_steps, stop);
+        if let Some(k) = diagnose_every {
+            core.diagnose_every(k);
         }
-        let (end, steps) = sim.run(&info, schedule, &mut observers);
+        let mut sim = Simulation {
+            shower: schedule::Shower::new(observers, metrics, &names),
+            core,
+            info: Info {
+                name,
+                metrics: names,
+            },
+            schedule,
+            start,
+            finished: false,
+            stopped: None,
+            failure: None,
+        };
+        let world = sim.core.world.clone();
+        let info = sim.info.of(&world, &sim.core);
+        for o in sim.shower.observers() {
+            if let Err(e) = o.on_start(&info) {
+                // The run never started: no observer is finished.
+                sim.finished = true;
+                return Err(e);
+            }
+        }
+        let first = sim.core.first_packet();
+        sim.shower.show(&info, first);
+        sim.settle_observers();
+        Ok(sim)
+    }
+}
+
+/// A failure that ends a simulation: [`Simulation::step`]'s error.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    /// The controller returned a non-finite velocity target.
+    #[error("the controller returned a non-finite velocity target for robot {robot}")]
+    NonFiniteTarget {
+        /// The robot.
+        robot: usize,
+    },
+    /// The physics produced a non-finite state.
+    #[error(transparent)]
+    Physics(QuarantineError),
+    /// An observer failed (a recording could not be written).
+    #[error("{0:#}")]
+    Observer(anyhow::Error),
+    /// The simulation had failed before (at this step) and cannot go on.
+    #[error("the simulation failed at step {step} and cannot go on")]
+    Failed {
+        /// The step of its last frame.
+        step: u64,
+    },
+}
+
+impl From<StepError> for RunEnd {
+    fn from(e: StepError) -> Self {
+        match e {
+            StepError::NonFiniteTarget { robot } => RunEnd::NonFiniteTarget { robot },
+            StepError::Physics(q) => RunEnd::Physics(q),
+            StepError::Observer(e) => RunEnd::ObserverFailed(e),
+            StepError::Failed { step } => {
+                RunEnd::ObserverFailed(anyhow::anyhow!("the simulation failed at step {step}"))
+            }
+        }
+    }
+}
+
+/// A velocity target set from outside that cannot be used ([`Simulation::set_action`]).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ActionError {
+    /// No such robot.
+    #[error("robot {robot}: no such robot (the team has {robots})")]
+    NoRobot {
+        /// The robot asked for.
+        robot: usize,
+        /// The team's size.
+        robots: usize,
+    },
+    /// A target with a NaN or infinite component.
+    #[error("robot {robot}: the velocity target ({x}, {y}) is not finite")]
+    NotFinite {
+        /// The robot.
+        robot: usize,
+        /// The target's components.
+        x: f64,
+        /// The target's components.
+        y: f64,
+    },
+}
+
+/// The parts of [`RunInfo`] a simulation owns.
+struct Info {
+    name: String,
+    metrics: Vec<String>,
+}
+
+impl Info {
+    fn of<'a>(&'a self, world: &'a World, core: &Core) -> RunInfo<'a> {
+        RunInfo {
+            world,
+            controller: &self.name,
+            noise: core.noise,
+            max_steps: core.max_steps,
+            metrics: &self.metrics,
+        }
+    }
+}
+
+/// A run in progress: built by [`Builder::build`] at its initial frame, advanced one control
+/// step at a time by [`Simulation::step`] (or to its end by [`Simulation::run`]), its state
+/// readable between steps. Observers see every frame [`Simulation::step`] makes, as in a
+/// whole run; [`Simulation::finish`] (or dropping the simulation) tells them the run ended.
+///
+/// ```no_run
+/// use gamenav::sim::Simulation;
+///
+/// let world = gamenav::world::load("worlds/obstacle_field.ron".as_ref())?;
+/// let mut sim = Simulation::builder(world).build()?;
+/// while sim.end().is_none() {
+///     // Robot 0 is driven from outside; the others play the world's game.
+///     sim.set_action(0, gamenav::geom::Vec2::new(0.1, 0.0))?;
+///     let frame = sim.step()?;
+///     println!("step {} cohesion {:.3}", frame.step, frame.metrics.cohesion);
+/// }
+/// let outcome = sim.finish()?;
+/// # anyhow::Ok(())
+/// ```
+pub struct Simulation<'o> {
+    core: Core,
+    shower: schedule::Shower<'o>,
+    info: Info,
+    schedule: Schedule,
+    start: std::time::Instant,
+    /// Whether the observers were told the run ended.
+    finished: bool,
+    /// An observer's request to end the run (the run is still sound).
+    stopped: Option<Stop>,
+    /// What ended the simulation, if it failed (not yet told to the observers).
+    failure: Option<RunEnd>,
+}
+
+impl<'o> Simulation<'o> {
+    /// Starts building a run of `world`.
+    pub fn builder(world: World) -> Builder<'o> {
+        Builder {
+            world,
+            deciders: None,
+            noise: 0.0,
+            steps: None,
+            observers: Vec::new(),
+            metrics: Vec::new(),
+            schedule: Schedule::Auto,
+            stop: None,
+            diagnose_every: None,
+        }
+    }
+
+    /// The world being run (this instance's).
+    pub fn world(&self) -> &World {
+        &self.core.world
+    }
+
+    /// The controller's name ([`Controller::name`], or the name given with
+    /// [`Builder::robot_controllers`]).
+    pub fn controller_name(&self) -> &str {
+        &self.info.name
+    }
+
+    /// The names of the [`Metric`]s added to the run, in [`Frame::extra`]'s order.
+    pub fn metric_names(&self) -> &[String] {
+        &self.info.metrics
+    }
+
+    /// Control steps taken (the current frame's step).
+    pub fn step_count(&self) -> u64 {
+        self.core.step
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.core.time()
+    }
+
+    /// The robots' true positions, m.
+    pub fn positions(&self) -> &[Vec2] {
+        &self.core.positions
+    }
+
+    /// The robots' true velocities, m/s.
+    pub fn velocities(&self) -> &[Vec2] {
+        &self.core.velocities
+    }
+
+    /// The robots' headings, radians (differential drive; empty for holonomic robots).
+    pub fn headings(&self) -> &[f64] {
+        &self.core.headings
+    }
+
+    /// The robots' wheel speeds [left, right], m/s (differential drive; empty otherwise).
+    pub fn wheels(&self) -> &[[f64; 2]] {
+        &self.core.wheels
+    }
+
+    /// The team's goal at the current time (with per-robot goals, their centroid's place
+    /// is the world's; see [`Simulation::goals`]).
+    pub fn goal(&self) -> Vec2 {
+        self.core.goal_now().0
+    }
+
+    /// Every robot's goal at the current time: its own, or the team's.
+    pub fn goals(&self) -> Vec<Vec2> {
+        let w = &self.core.world;
+        match w.goal.per_robot() {
+            Some(g) => g.to_vec(),
+            None => vec![self.goal(); self.core.positions.len()],
+        }
+    }
+
+    /// Which robots are at their goal now: within the reach threshold T of it (of their own
+    /// goal, or of the team's goal at its final place).
+    pub fn arrived(&self) -> Vec<bool> {
+        let (goal, last) = self.core.goal_now();
+        let w = &self.core.world;
+        let t = w.reach_threshold;
+        match w.goal.per_robot() {
+            Some(g) => self
+                .core
+                .positions
+                .iter()
+                .zip(g)
+                .map(|(p, g)| (p - g).norm() < t)
+                .collect(),
+            None => self
+                .core
+                .positions
+                .iter()
+                .map(|p| last && (p - goal).norm() < t)
+                .collect(),
+        }
+    }
+
+    /// The current frame's metrics.
+    pub fn metrics(&self) -> Metrics {
+        self.shower.last_metrics()
+    }
+
+    /// The contacts of the last step's physics (none at frame 0).
+    pub fn contacts(&self) -> &ContactReport {
+        self.shower.last_contacts()
+    }
+
+    /// The current frame, as the observers were shown it.
+    pub fn frame(&self) -> Frame<'_> {
+        self.shower.last_frame()
+    }
+
+    /// Sets robot `robot`'s velocity target for the next step from outside: the robot does
+    /// not sense or decide then, and its decision is this target (an RL policy, a
+    /// teleoperator, a test). A target faster than the team's maximum speed is scaled
+    /// down to it (as every built-in controller's); a target that is not finite is refused,
+    /// as is a robot not in the team. The target holds for one step.
+    pub fn set_action(&mut self, robot: usize, velocity: Vec2) -> Result<(), ActionError> {
+        let n = self.core.positions.len();
+        if robot >= n {
+            return Err(ActionError::NoRobot { robot, robots: n });
+        }
+        if !crate::geom::finite(velocity) {
+            return Err(ActionError::NotFinite {
+                robot,
+                x: velocity.x,
+                y: velocity.y,
+            });
+        }
+        let max = self.core.world.team.max_speed;
+        let speed = velocity.norm();
+        let v = if speed > max {
+            velocity * (max / speed)
+        } else {
+            velocity
+        };
+        self.core.actions[robot] = Some(v);
+        Ok(())
+    }
+
+    /// Sets every robot's velocity target for the next step (one per robot, in team order),
+    /// as [`Simulation::set_action`] does; nothing is set if one is refused.
+    pub fn set_actions(&mut self, velocities: &[Vec2]) -> Result<(), ActionError> {
+        let n = self.core.positions.len();
+        if velocities.len() != n {
+            return Err(ActionError::NoRobot {
+                robot: velocities.len().min(n),
+                robots: n,
+            });
+        }
+        let kept = self.core.actions.clone();
+        for (i, v) in velocities.iter().enumerate() {
+            if let Err(e) = self.set_action(i, *v) {
+                self.core.actions = kept;
+                return Err(e);
+            }
+        }
+        Ok(())
+    }
+
+    /// Forgets the targets set for the next step: every robot decides with its controller.
+    pub fn clear_actions(&mut self) {
+        self.core.actions.iter_mut().for_each(|a| *a = None);
+    }
+
+    /// Whether (and how) the run has ended at the current frame: its step limit, the goal
+    /// (if the world stops there), its stop token, or an observer's request. The
+    /// simulation can still be stepped past it ([`Simulation::run`] stops here).
+    pub fn end(&self) -> Option<RunEnd> {
+        if let Some(stop) = &self.stopped {
+            return Some(RunEnd::Stopped(stop.clone()));
+        }
+        self.core.end_now()
+    }
+
+    /// One control step: every robot senses frame t and decides (or takes its target set
+    /// from outside), the physics runs the control period, and frame t + 1 is measured,
+    /// shown to the observers and lent back. A failure (a non-finite target from the
+    /// controller, a non-finite physics state, an observer's error) ends the simulation:
+    /// later calls return [`StepError::Failed`].
+    pub fn step(&mut self) -> Result<Frame<'_>, StepError> {
+        if self.failure.is_some() || self.finished {
+            return Err(StepError::Failed {
+                step: self.core.step,
+            });
+        }
+        let world = self.core.world.clone();
+        let info = self.info.of(&world, &self.core);
+        let mut now = schedule::Now::new(self.schedule, self.core.positions.len());
+        match self.core.advance(&mut now) {
+            Ok(packet) => self.shower.show(&info, packet),
+            Err(e) => {
+                let err = match &e {
+                    RunEnd::NonFiniteTarget { robot } => {
+                        StepError::NonFiniteTarget { robot: *robot }
+                    }
+                    RunEnd::Physics(q) => StepError::Physics(q.clone()),
+                    _ => StepError::Failed {
+                        step: self.core.step,
+                    },
+                };
+                self.failure = Some(e);
+                return Err(err);
+            }
+        }
+        self.settle_observers();
+        if let Some(e) = &self.failure {
+            return Err(StepError::Observer(anyhow::anyhow!("{e}")));
+        }
+        Ok(self.shower.last_frame())
+    }
+
+    /// Takes an observer's stop or failure from the last showing.
+    fn settle_observers(&mut self) {
+        match self.shower.take_end() {
+            Some(RunEnd::Stopped(s)) => self.stopped = self.stopped.take().or(Some(s)),
+            Some(e) => self.failure = Some(e),
+            None => {}
+        }
+    }
+
+    /// Runs to the end ([`Simulation::end`]) or a failure on the builder's [`Schedule`]
+    /// (the same frames as stepping), then finishes the run.
+    pub fn run(mut self) -> anyhow::Result<Outcome> {
+        let end = self
+            .run_until(None)
+            .unwrap_or_else(|| unreachable!("a run without a step bound ends"));
+        self.finish_with(end)
+    }
+
+    /// Runs at most `steps` more control steps on the builder's [`Schedule`], stopping
+    /// earlier at the run's end ([`Simulation::end`]) or a failure: `Ok(None)` if it can go
+    /// on, `Ok(Some(end))` at its end. The observers are not finished
+    /// ([`Simulation::finish`]).
+    pub fn run_for(&mut self, steps: u64) -> Result<Option<RunEnd>, StepError> {
+        if self.failure.is_some() || self.finished {
+            return Err(StepError::Failed {
+                step: self.core.step,
+            });
+        }
+        let until = self.core.step.saturating_add(steps);
+        match self.run_until(Some(until)) {
+            Some(end) if end.is_failure() => {
+                let err = match &end {
+                    RunEnd::NonFiniteTarget { robot } => {
+                        StepError::NonFiniteTarget { robot: *robot }
+                    }
+                    RunEnd::Physics(q) => StepError::Physics(q.clone()),
+                    other => StepError::Observer(anyhow::anyhow!("{other}")),
+                };
+                self.failure = Some(end);
+                Err(err)
+            }
+            end => Ok(end),
+        }
+    }
+
+    /// The run loop: steps on the builder's schedule until the run's end, a failure, or
+    /// the step `until` (then `None`), with every frame shown.
+    fn run_until(&mut self, until: Option<u64>) -> Option<RunEnd> {
+        if let Some(e) = self.failure.take() {
+            return Some(e);
+        }
+        if let Some(stop) = &self.stopped {
+            return Some(RunEnd::Stopped(stop.clone()));
+        }
+        let world = self.core.world.clone();
+        let info = self.info.of(&world, &self.core);
+        let end = self.core.run(&info, self.schedule, &mut self.shower, until);
+        if let Some(RunEnd::Stopped(s)) = &end {
+            self.stopped = Some(s.clone());
+        }
+        end
+    }
+
+    /// Tells every observer the run ended ([`Simulation::end`], a failure, or, if neither,
+    /// [`RunEnd::Stopped`] by the caller) and returns the outcome. Errors when an observer
+    /// fails to finish.
+    pub fn finish(mut self) -> anyhow::Result<Outcome> {
+        let end = match self.failure.take() {
+            Some(e) => e,
+            None => self.end().unwrap_or_else(|| {
+                RunEnd::Stopped(Stop {
+                    reason: "ended by the caller".into(),
+                    exit_code: 0,
+                })
+            }),
+        };
+        self.finish_with(end)
+    }
+
+    fn finish_with(&mut self, end: RunEnd) -> anyhow::Result<Outcome> {
+        self.finished = true;
+        let world = self.core.world.clone();
+        let info = self.info.of(&world, &self.core);
         let mut finished = Ok(());
-        for o in observers.iter_mut() {
+        for o in self.shower.observers() {
             let r = o.on_finish(&info, &end);
             if finished.is_ok() {
                 finished = r;
@@ -346,46 +937,27 @@ impl<'o> Builder<'o> {
         finished?;
         Ok(Outcome {
             end,
-            steps,
-            wall_time: start.elapsed().as_secs_f64(),
+            steps: self.shower.last_step(),
+            wall_time: self.start.elapsed().as_secs_f64(),
         })
     }
 }
 
-/// A run's state: the world, its physics, the controller and the current snapshot.
-pub struct Simulation {
-    world: Arc<World>,
-    physics: Physics,
-    controller: Box<dyn Controller>,
-    noise: f64,
-    noise_seed: u64,
-    controller_seed: u64,
-    stop: Option<StopToken>,
-    max_steps: u64,
-    step: u64,
-    /// The current snapshot (shared with the frame being shown).
-    positions: Arc<Vec<Vec2>>,
-    velocities: Arc<Vec<Vec2>>,
-    /// Headings and wheel speeds of differential-drive robots (empty otherwise).
-    headings: Arc<Vec<f64>>,
-    wheels: Arc<Vec<[f64; 2]>>,
-    /// Every robot's neighbours within sensing distance at the current positions.
-    neighbours: Arc<sensing::Neighbours>,
-    /// The obstacles by grid cell, for sensing in worlds with many obstacles.
-    obstacle_index: Option<sensing::ObstacleIndex>,
-}
-
-impl Simulation {
-    /// Starts building a run of `world`.
-    pub fn builder<'o>(world: World) -> Builder<'o> {
-        Builder {
-            world,
-            controller: None,
-            noise: 0.0,
-            steps: None,
-            observers: Vec::new(),
-            schedule: Schedule::Auto,
-            stop: None,
+impl Drop for Simulation<'_> {
+    /// A simulation dropped before [`Simulation::finish`] finishes its observers as
+    /// `finish` would (their errors are lost then: call `finish` to see them).
+    fn drop(&mut self) {
+        if !self.finished {
+            let end = match self.failure.take() {
+                Some(e) => e,
+                None => self.end().unwrap_or_else(|| {
+                    RunEnd::Stopped(Stop {
+                        reason: "ended by the caller".into(),
+                        exit_code: 0,
+                    })
+                }),
+            };
+            let _ = self.finish_with(end);
         }
     }
 }

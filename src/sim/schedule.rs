@@ -142,39 +142,94 @@ pub(super) struct Packet {
 }
 
 /// Measures frames and shows them to the observers, in order; keeps how an observer ended
-/// the run.
-pub(super) struct Shower<'a, 'o> {
+/// the run, and the last frame measured (what [`super::Simulation::frame`] lends).
+pub(super) struct Shower<'o> {
     meter: Meter,
-    observers: &'a mut [&'o mut dyn Observer],
+    observers: Vec<super::Watcher<'o>>,
+    /// The run's own metrics, and their values at the last frame.
+    metrics: Vec<Box<dyn super::Metric>>,
+    extra: Vec<(String, f64)>,
     /// An observer's stop or failure, not yet reported to the loop.
     end: Option<RunEnd>,
     /// Whether an observer ended the run (no frame is shown after that).
     ended: bool,
     /// The step of the last frame shown.
     last_step: u64,
-    /// The frame's estimation errors (the buffer kept for the next frame).
+    /// The last frame measured, with its metrics and estimation errors.
+    last: Option<Packet>,
+    last_metrics: crate::metrics::Metrics,
+    last_iterations: u32,
     estimates: Vec<EstimateError>,
 }
 
-impl<'a, 'o> Shower<'a, 'o> {
-    pub fn new(observers: &'a mut [&'o mut dyn Observer]) -> Self {
+impl<'o> Shower<'o> {
+    pub fn new(
+        observers: Vec<super::Watcher<'o>>,
+        metrics: Vec<Box<dyn super::Metric>>,
+        names: &[String],
+    ) -> Self {
         Self {
             meter: Meter::new(),
             observers,
+            metrics,
+            extra: names.iter().map(|n| (n.clone(), f64::NAN)).collect(),
             end: None,
             ended: false,
             last_step: 0,
+            last: None,
+            last_metrics: Default::default(),
+            last_iterations: 0,
             estimates: Vec::new(),
         }
     }
 
-    /// Measures `p` and shows it to every observer, unless an observer has ended the run.
-    fn show(&mut self, info: &RunInfo, p: &Packet) {
-        if self.ended {
-            return;
+    /// The observers, in order.
+    pub fn observers(&mut self) -> impl Iterator<Item = &mut dyn Observer> {
+        self.observers.iter_mut().map(|w| w.get())
+    }
+
+    /// An observer's stop or failure at the last showing, taken.
+    pub fn take_end(&mut self) -> Option<RunEnd> {
+        self.end.take()
+    }
+
+    /// The step of the last frame the observers saw.
+    pub fn last_step(&self) -> u64 {
+        self.last_step
+    }
+
+    pub fn last_metrics(&self) -> crate::metrics::Metrics {
+        self.last_metrics
+    }
+
+    pub fn last_contacts(&self) -> &ContactReport {
+        static NONE: std::sync::OnceLock<ContactReport> = std::sync::OnceLock::new();
+        match &self.last {
+            Some(p) => &p.contacts,
+            None => NONE.get_or_init(ContactReport::default),
         }
+    }
+
+    /// The last frame measured.
+    pub fn last_frame(&self) -> Frame<'_> {
+        let p = self
+            .last
+            .as_ref()
+            .expect("a simulation has shown its initial frame");
+        frame_of(
+            p,
+            self.last_metrics,
+            self.last_iterations,
+            &self.estimates,
+            &self.extra,
+        )
+    }
+
+    /// Measures `p` and shows it to every observer, unless an observer has ended the run;
+    /// keeps it as the last frame.
+    pub fn show(&mut self, info: &RunInfo, p: Packet) {
         let w = info.world;
-        let metrics = self.meter.measure(
+        self.last_metrics = self.meter.measure(
             &p.positions,
             &p.neighbours,
             &p.velocities,
@@ -185,48 +240,98 @@ impl<'a, 'o> Shower<'a, 'o> {
             p.goal_final,
             w.reach_threshold,
         );
+        self.last_iterations = self.meter.last_eigensolver_iterations();
         estimation::estimate_errors(&p.decisions, &p.sensed, &p.positions, &mut self.estimates);
-        let frame = Frame {
-            step: p.step,
-            time: p.time,
-            positions: &p.positions,
-            velocities: &p.velocities,
-            headings: &p.headings,
-            wheels: &p.wheels,
-            decisions: &p.decisions,
-            goal: p.goal,
-            metrics,
-            contacts: &p.contacts,
-            eigensolver_iterations: self.meter.last_eigensolver_iterations(),
-            neighbours: &p.neighbours,
-            estimates: &self.estimates,
-        };
+        // The frame before is freed here (its decisions too), where it is shown.
+        self.last = Some(p);
+        if !self.metrics.is_empty() {
+            let mut metrics = std::mem::take(&mut self.metrics);
+            let mut extra = std::mem::take(&mut self.extra);
+            {
+                let p = self.last.as_ref().expect("just kept");
+                let frame = frame_of(
+                    p,
+                    self.last_metrics,
+                    self.last_iterations,
+                    &self.estimates,
+                    &[],
+                );
+                for (m, slot) in metrics.iter_mut().zip(&mut extra) {
+                    slot.1 = m.measure(info, &frame);
+                }
+            }
+            self.metrics = metrics;
+            self.extra = extra;
+        }
+        if self.ended {
+            return;
+        }
+        let p = self.last.as_ref().expect("just kept");
         self.last_step = p.step;
-        for o in self.observers.iter_mut() {
-            match o.on_frame(info, &frame) {
+        let (step, time) = (p.step, p.time);
+        let frame = frame_of(
+            p,
+            self.last_metrics,
+            self.last_iterations,
+            &self.estimates,
+            &self.extra,
+        );
+        let mut end = self.end.take();
+        let mut ended = false;
+        for w in self.observers.iter_mut() {
+            match w.get().on_frame(info, &frame) {
                 Ok(Flow::Continue) => {}
                 Ok(Flow::Stop(stop)) => {
-                    if self.end.is_none() && !self.ended {
-                        self.end = Some(RunEnd::Stopped(stop));
+                    if end.is_none() && !ended {
+                        end = Some(RunEnd::Stopped(stop));
                     }
-                    self.ended = true;
+                    ended = true;
                 }
                 Err(e) => {
                     // A failure outranks a stop at the same frame; later observers do not
                     // see the frame.
-                    self.end = Some(RunEnd::ObserverFailed(
-                        e.context(format!("at step {} ({:.1} s)", p.step, p.time)),
+                    end = Some(RunEnd::ObserverFailed(
+                        e.context(format!("at step {step} ({time:.1} s)")),
                     ));
-                    self.ended = true;
-                    return;
+                    ended = true;
+                    break;
                 }
             }
         }
+        self.end = end;
+        self.ended |= ended;
     }
 }
 
-/// A schedule at work: the parts of the step it places.
-pub(super) trait Run: Split {
+/// The frame `p` with its measurements.
+fn frame_of<'s>(
+    p: &'s Packet,
+    metrics: crate::metrics::Metrics,
+    iterations: u32,
+    estimates: &'s [EstimateError],
+    extra: &'s [(String, f64)],
+) -> Frame<'s> {
+    Frame {
+        step: p.step,
+        time: p.time,
+        positions: &p.positions,
+        velocities: &p.velocities,
+        headings: &p.headings,
+        wheels: &p.wheels,
+        decisions: &p.decisions,
+        goal: p.goal,
+        metrics,
+        contacts: &p.contacts,
+        eigensolver_iterations: iterations,
+        neighbours: &p.neighbours,
+        estimates,
+        extra,
+    }
+}
+
+/// Where the parts of a step run: the games and the physics (and the sensing graph's rows,
+/// through [`Split`]).
+pub(super) trait Place: Split {
     /// `decide(i)` for every robot, in robot order.
     fn map_robots(
         &mut self,
@@ -236,23 +341,112 @@ pub(super) trait Run: Split {
 
     /// The control period's physics steps (and, deferred schedules, the frame before).
     fn physics(&mut self, physics: &mut Physics) -> Result<ContactReport, QuarantineError>;
+}
 
+/// A schedule at work on a run: the parts of the step it places, and when each frame is
+/// shown.
+pub(super) trait Run: Place {
     /// Measures and shows `frame` (now or later); an observer's end of the run, once seen.
     fn show(&mut self, frame: Packet) -> Option<RunEnd>;
 
     /// Shows what is still to be shown and settles the run's end: an observer's end
-    /// outranks the loop's `end`. Returns it and the step of the last frame shown.
-    fn finish(&mut self, end: RunEnd) -> (RunEnd, u64);
+    /// outranks the loop's `end`.
+    fn finish(&mut self, end: Option<RunEnd>) -> Option<RunEnd>;
+}
+
+/// The games of one step shared on rayon's pool from the thresholds (`Schedule::Auto`) or
+/// always (a forced pool); the sensing rows likewise.
+fn pool_robots(
+    n: usize,
+    forced: bool,
+    decide: &(dyn Fn(usize) -> Decision + Sync),
+) -> Vec<Decision> {
+    if n < PARALLEL_GAMES_FROM && !forced {
+        return (0..n).map(decide).collect();
+    }
+    // The games of a step are independent given the snapshot, and each robot's draws
+    // depend only on (step, robot): the same result for any number of threads.
+    use rayon::prelude::*;
+    (0..n).into_par_iter().map(decide).collect()
+}
+
+fn pool_rows(
+    n: usize,
+    forced: bool,
+    rows: &(dyn Fn(Range<usize>) -> NeighbourRows + Sync),
+) -> Vec<NeighbourRows> {
+    if n < PARALLEL_NEIGHBOURS_FROM && !forced {
+        return sensing::InOrder.rows(n, rows);
+    }
+    use rayon::prelude::*;
+    let floor = if forced { 16 } else { 256 };
+    let chunk = n.div_ceil(rayon::current_num_threads() * 4).max(floor);
+    (0..n.div_ceil(chunk))
+        .into_par_iter()
+        .map(|c| rows(c * chunk..((c + 1) * chunk).min(n)))
+        .collect()
+}
+
+/// One step taken on its own ([`super::Simulation::step`]): serial, or the games and rows
+/// on rayon's pool (as [`Schedule::Pool`] without the physics beside), the frame shown
+/// after it.
+pub(super) struct Now {
+    parallel: bool,
+    forced: bool,
+}
+
+impl Now {
+    pub fn new(schedule: Schedule, n: usize) -> Self {
+        let (parallel, forced) = match schedule.plan(n) {
+            Plan::Serial => (false, false),
+            Plan::Pool { forced, .. } => (true, forced),
+            // Between steps the caller's code runs: no spinning helper, the pool instead.
+            Plan::Helper { .. } => (true, false),
+        };
+        Self { parallel, forced }
+    }
+}
+
+impl Split for Now {
+    fn rows(
+        &mut self,
+        n: usize,
+        rows: &(dyn Fn(Range<usize>) -> NeighbourRows + Sync),
+    ) -> Vec<NeighbourRows> {
+        if self.parallel {
+            pool_rows(n, self.forced, rows)
+        } else {
+            sensing::InOrder.rows(n, rows)
+        }
+    }
+}
+
+impl Place for Now {
+    fn map_robots(
+        &mut self,
+        n: usize,
+        decide: &(dyn Fn(usize) -> Decision + Sync),
+    ) -> Vec<Decision> {
+        if self.parallel {
+            pool_robots(n, self.forced, decide)
+        } else {
+            (0..n).map(decide).collect()
+        }
+    }
+
+    fn physics(&mut self, physics: &mut Physics) -> Result<ContactReport, QuarantineError> {
+        physics.step_control()
+    }
 }
 
 /// [`Schedule::Serial`].
-pub(super) struct Serial<'r, 'a, 'o> {
-    shower: Shower<'a, 'o>,
+pub(super) struct Serial<'r, 's, 'o> {
+    shower: &'s mut Shower<'o>,
     info: &'r RunInfo<'r>,
 }
 
-impl<'r, 'a, 'o> Serial<'r, 'a, 'o> {
-    pub fn new(shower: Shower<'a, 'o>, info: &'r RunInfo<'r>) -> Self {
+impl<'r, 's, 'o> Serial<'r, 's, 'o> {
+    pub fn new(shower: &'s mut Shower<'o>, info: &'r RunInfo<'r>) -> Self {
         Self { shower, info }
     }
 }
@@ -267,7 +461,7 @@ impl Split for Serial<'_, '_, '_> {
     }
 }
 
-impl Run for Serial<'_, '_, '_> {
+impl Place for Serial<'_, '_, '_> {
     fn map_robots(
         &mut self,
         n: usize,
@@ -279,20 +473,22 @@ impl Run for Serial<'_, '_, '_> {
     fn physics(&mut self, physics: &mut Physics) -> Result<ContactReport, QuarantineError> {
         physics.step_control()
     }
+}
 
+impl Run for Serial<'_, '_, '_> {
     fn show(&mut self, frame: Packet) -> Option<RunEnd> {
-        self.shower.show(self.info, &frame);
+        self.shower.show(self.info, frame);
         self.shower.end.take()
     }
 
-    fn finish(&mut self, end: RunEnd) -> (RunEnd, u64) {
-        (self.shower.end.take().unwrap_or(end), self.shower.last_step)
+    fn finish(&mut self, end: Option<RunEnd>) -> Option<RunEnd> {
+        self.shower.end.take().or(end)
     }
 }
 
 /// [`Schedule::Pool`].
-pub(super) struct Pool<'r, 'a, 'o> {
-    shower: Shower<'a, 'o>,
+pub(super) struct Pool<'r, 's, 'o> {
+    shower: &'s mut Shower<'o>,
     info: &'r RunInfo<'r>,
     beside: bool,
     /// Parallel whatever the team size (a forced schedule), not from the thresholds.
@@ -301,8 +497,13 @@ pub(super) struct Pool<'r, 'a, 'o> {
     pending: Option<Packet>,
 }
 
-impl<'r, 'a, 'o> Pool<'r, 'a, 'o> {
-    pub fn new(shower: Shower<'a, 'o>, info: &'r RunInfo<'r>, beside: bool, forced: bool) -> Self {
+impl<'r, 's, 'o> Pool<'r, 's, 'o> {
+    pub fn new(
+        shower: &'s mut Shower<'o>,
+        info: &'r RunInfo<'r>,
+        beside: bool,
+        forced: bool,
+    ) -> Self {
         Self {
             shower,
             info,
@@ -319,76 +520,56 @@ impl Split for Pool<'_, '_, '_> {
         n: usize,
         rows: &(dyn Fn(Range<usize>) -> NeighbourRows + Sync),
     ) -> Vec<NeighbourRows> {
-        if n < PARALLEL_NEIGHBOURS_FROM && !self.forced {
-            return sensing::InOrder.rows(n, rows);
-        }
-        use rayon::prelude::*;
-        let floor = if self.forced { 16 } else { 256 };
-        let chunk = n.div_ceil(rayon::current_num_threads() * 4).max(floor);
-        (0..n.div_ceil(chunk))
-            .into_par_iter()
-            .map(|c| rows(c * chunk..((c + 1) * chunk).min(n)))
-            .collect()
+        pool_rows(n, self.forced, rows)
     }
 }
 
-impl Run for Pool<'_, '_, '_> {
+impl Place for Pool<'_, '_, '_> {
     fn map_robots(
         &mut self,
         n: usize,
         decide: &(dyn Fn(usize) -> Decision + Sync),
     ) -> Vec<Decision> {
-        if n < PARALLEL_GAMES_FROM && !self.forced {
-            return (0..n).map(decide).collect();
-        }
-        // The games of a step are independent given the snapshot, and each robot's draws
-        // depend only on (step, robot): the same result for any number of threads.
-        use rayon::prelude::*;
-        (0..n).into_par_iter().map(decide).collect()
+        pool_robots(n, self.forced, decide)
     }
 
     fn physics(&mut self, physics: &mut Physics) -> Result<ContactReport, QuarantineError> {
         let Some(frame) = self.pending.take() else {
             return physics.step_control();
         };
-        let (shower, info) = (&mut self.shower, self.info);
-        let (_, stepped) = rayon::join(
-            move || {
-                shower.show(info, &frame);
-                // The frame's decisions are freed here too, beside the physics.
-                drop(frame);
-            },
-            || physics.step_control(),
-        );
+        let (shower, info) = (&mut *self.shower, self.info);
+        let (_, stepped) = rayon::join(move || shower.show(info, frame), || physics.step_control());
         stepped
     }
+}
 
+impl Run for Pool<'_, '_, '_> {
     fn show(&mut self, frame: Packet) -> Option<RunEnd> {
         if self.beside {
             self.pending = Some(frame);
         } else {
-            self.shower.show(self.info, &frame);
+            self.shower.show(self.info, frame);
         }
         self.shower.end.take()
     }
 
-    fn finish(&mut self, end: RunEnd) -> (RunEnd, u64) {
+    fn finish(&mut self, end: Option<RunEnd>) -> Option<RunEnd> {
         if let Some(frame) = self.pending.take() {
-            self.shower.show(self.info, &frame);
+            self.shower.show(self.info, frame);
         }
-        (self.shower.end.take().unwrap_or(end), self.shower.last_step)
+        self.shower.end.take().or(end)
     }
 }
 
 /// The shower behind its lock, and whether an observer ended the run (readable without
 /// the lock, which a frame being shown holds).
-struct Shared<'a, 'o> {
-    shower: Mutex<Shower<'a, 'o>>,
+struct Shared<'s, 'o> {
+    shower: Mutex<&'s mut Shower<'o>>,
     ended: AtomicBool,
 }
 
 impl Shared<'_, '_> {
-    fn show(&self, info: &RunInfo, frame: &Packet) {
+    fn show(&self, info: &RunInfo, frame: Packet) {
         let mut s = self.shower.lock().unwrap_or_else(|e| e.into_inner());
         s.show(info, frame);
         if s.ended {
@@ -406,25 +587,25 @@ impl Shared<'_, '_> {
 }
 
 /// [`Schedule::Helper`].
-pub(super) struct Helper<'r, 'a, 'o> {
+pub(super) struct Helper<'r, 's, 'o> {
     crew: Crew,
     /// On the heap, so that a background job's reference to it stays valid while the
     /// schedule moves; `Drop` waits for the job before it is freed.
-    shared: Box<Shared<'a, 'o>>,
+    shared: Box<Shared<'s, 'o>>,
     info: &'r RunInfo<'r>,
     behind: bool,
     /// The frame to be shown on the helper from the next physics on.
     pending: Option<Packet>,
 }
 
-impl<'r, 'a, 'o> Helper<'r, 'a, 'o> {
+impl<'r, 's, 'o> Helper<'r, 's, 'o> {
     /// The schedule with its helper thread, or the shower back if no thread can be started.
     #[allow(clippy::result_large_err)]
     pub fn new(
-        mut shower: Shower<'a, 'o>,
+        shower: &'s mut Shower<'o>,
         info: &'r RunInfo<'r>,
         behind: bool,
-    ) -> Result<Self, (Shower<'a, 'o>, std::io::Error)> {
+    ) -> Result<Self, (&'s mut Shower<'o>, std::io::Error)> {
         let crew = match Crew::new() {
             Ok(c) => c,
             Err(e) => return Err((shower, e)),
@@ -449,6 +630,13 @@ impl Drop for Helper<'_, '_, '_> {
         // The background job borrows `shared`: done before it is freed, also when
         // unwinding.
         self.crew.settle();
+        // The metrics may use rayon's threads again (a later step of the simulation).
+        self.shared
+            .shower
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .meter
+            .set_parallel(true);
     }
 }
 
@@ -462,7 +650,7 @@ impl Split for Helper<'_, '_, '_> {
     }
 }
 
-impl Run for Helper<'_, '_, '_> {
+impl Place for Helper<'_, '_, '_> {
     fn map_robots(
         &mut self,
         n: usize,
@@ -482,11 +670,13 @@ impl Run for Helper<'_, '_, '_> {
             let info = self.info;
             // SAFETY: the job borrows `shared` and `info`, which outlive the crew's wait:
             // `finish` and `Drop` wait before either goes.
-            unsafe { self.crew.spawn(move || shared.show(info, &frame)) };
+            unsafe { self.crew.spawn(move || shared.show(info, frame)) };
         }
         physics.step_control()
     }
+}
 
+impl Run for Helper<'_, '_, '_> {
     fn show(&mut self, frame: Packet) -> Option<RunEnd> {
         if self.behind {
             if self.shared.ended.load(Ordering::Acquire) {
@@ -496,17 +686,17 @@ impl Run for Helper<'_, '_, '_> {
             self.pending = Some(frame);
             None
         } else {
-            self.shared.show(self.info, &frame);
+            self.shared.show(self.info, frame);
             self.shared.take_end()
         }
     }
 
-    fn finish(&mut self, end: RunEnd) -> (RunEnd, u64) {
+    fn finish(&mut self, end: Option<RunEnd>) -> Option<RunEnd> {
         self.crew.wait();
         if let Some(frame) = self.pending.take() {
-            self.shared.show(self.info, &frame);
+            self.shared.show(self.info, frame);
         }
         let mut s = self.shared.shower.lock().unwrap_or_else(|e| e.into_inner());
-        (s.end.take().unwrap_or(end), s.last_step)
+        s.end.take().or(end)
     }
 }

@@ -10,19 +10,46 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::schedule::{self, Packet, Plan, Schedule, Shower};
-use super::{Observer, RunEnd, RunInfo, Simulation, StopToken};
-use crate::controller::{Controller, Decision, Observation};
+use super::{Deciders, RunEnd, RunInfo, StopToken};
+use crate::controller::{Decision, Observation, RobotRngs};
 use crate::geom::Vec2;
 use crate::physics::Physics;
 use crate::sensing;
 use crate::world::{World, stream_seed, streams};
 
-impl Simulation {
-    /// The simulation of `world` run by `controller` with sensor noise `noise`, at its
+/// A run's state: the world, its physics, what decides, and the current snapshot.
+pub(super) struct Core {
+    pub(super) world: Arc<World>,
+    physics: Physics,
+    deciders: Deciders,
+    pub(super) noise: f64,
+    noise_seed: u64,
+    controller_seed: u64,
+    stop: Option<StopToken>,
+    pub(super) max_steps: u64,
+    pub(super) step: u64,
+    /// The current snapshot (shared with the frame being shown).
+    pub(super) positions: Arc<Vec<Vec2>>,
+    pub(super) velocities: Arc<Vec<Vec2>>,
+    /// Headings and wheel speeds of differential-drive robots (empty otherwise).
+    pub(super) headings: Arc<Vec<f64>>,
+    pub(super) wheels: Arc<Vec<[f64; 2]>>,
+    /// Every robot's neighbours within sensing distance at the current positions.
+    pub(super) neighbours: Arc<sensing::Neighbours>,
+    /// The obstacles by grid cell, for sensing in worlds with many obstacles.
+    obstacle_index: Option<sensing::ObstacleIndex>,
+    /// Velocity targets set from outside for the next step, per robot.
+    pub(super) actions: Vec<Option<Vec2>>,
+    /// The observations of a team controller's step (their allocations reused).
+    team_observations: Vec<Observation>,
+}
+
+impl Core {
+    /// The simulation of `world` run by `deciders` with sensor noise `noise`, at its
     /// initial snapshot.
     pub(super) fn new(
         world: World,
-        controller: Box<dyn Controller>,
+        deciders: Deciders,
         noise: f64,
         max_steps: u64,
         stop: Option<StopToken>,
@@ -38,9 +65,10 @@ impl Simulation {
             velocities: Arc::new(physics.velocities()),
             headings: Arc::new(physics.headings()),
             wheels: Arc::new(physics.wheel_speeds()),
+            actions: vec![None; positions.len()],
             world: Arc::new(world),
             physics,
-            controller,
+            deciders,
             noise,
             stop,
             max_steps,
@@ -48,51 +76,69 @@ impl Simulation {
             positions,
             neighbours,
             obstacle_index,
+            team_observations: Vec::new(),
         }
     }
 
-    /// Runs to the end, showing every frame to `observers`; returns how the run ended and
-    /// the step of the last frame shown.
+    /// Asks the controller to compute its costly diagnostics only every `steps` steps.
+    pub(super) fn diagnose_every(&mut self, steps: u64) {
+        match &mut self.deciders {
+            Deciders::Shared(c) => c.diagnose_every(steps),
+            Deciders::PerRobot { robots, .. } => robots.iter_mut().for_each(|r| {
+                r.get_mut()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .diagnose_every(steps)
+            }),
+            Deciders::Team(t) => t.diagnose_every(steps),
+        }
+    }
+
+    /// Runs until the run's end, a failure or the step `until` (then `None`), showing every
+    /// frame after the current one through `shower` on `schedule`.
     pub(super) fn run(
         &mut self,
         info: &RunInfo,
         schedule: Schedule,
-        observers: &mut [&mut dyn Observer],
-    ) -> (RunEnd, u64) {
+        shower: &mut Shower,
+        until: Option<u64>,
+    ) -> Option<RunEnd> {
         let n = self.positions.len();
-        let shower = Shower::new(observers);
         match schedule.plan(n) {
-            Plan::Serial => self.run_on(&mut schedule::Serial::new(shower, info)),
+            Plan::Serial => self.run_on(&mut schedule::Serial::new(shower, info), until),
             // The whole run on one of rayon's threads: its parallel parts are then handed
             // between threads that are already awake.
             Plan::Pool { beside, forced } => rayon::scope(|_| {
-                self.run_on(&mut schedule::Pool::new(shower, info, beside, forced))
+                self.run_on(
+                    &mut schedule::Pool::new(shower, info, beside, forced),
+                    until,
+                )
             }),
             Plan::Helper { behind } => match schedule::Helper::new(shower, info, behind) {
-                Ok(mut helper) => self.run_on(&mut helper),
+                Ok(mut helper) => self.run_on(&mut helper, until),
                 // No second thread to be had: the same frames, one thread.
-                Err((shower, _)) => self.run_on(&mut schedule::Serial::new(shower, info)),
+                Err((shower, _)) => self.run_on(&mut schedule::Serial::new(shower, info), until),
             },
         }
     }
 
-    /// The run loop on `schedule`: show the initial frame, then step until the end.
-    fn run_on(&mut self, schedule: &mut impl schedule::Run) -> (RunEnd, u64) {
-        let sensed = self.neighbours.clone();
-        let mut end = schedule.show(self.packet(Vec::new(), Default::default(), sensed));
+    /// The run loop on `schedule`: step until the end (or `until`), showing each frame.
+    fn run_on(&mut self, schedule: &mut impl schedule::Run, until: Option<u64>) -> Option<RunEnd> {
+        let mut end = None;
         while end.is_none() {
-            end = self.end_now().or_else(|| match self.step(schedule) {
+            if until.is_some_and(|u| self.step >= u) {
+                break;
+            }
+            end = self.end_now().or_else(|| match self.advance(schedule) {
                 Ok(frame) => schedule.show(frame),
                 Err(e) => Some(e),
             });
         }
-        let end = end.expect("the loop ends with an end");
         schedule.finish(end)
     }
 
     /// Whether the run ends at the current frame: its step limit, the goal (not checked at
     /// the initial frame), or its stop token.
-    fn end_now(&self) -> Option<RunEnd> {
+    pub(super) fn end_now(&self) -> Option<RunEnd> {
         if self.step >= self.max_steps {
             Some(RunEnd::StepLimit)
         } else if self.step > 0 && self.world.stop_at_goal && self.reached_now() {
@@ -105,11 +151,14 @@ impl Simulation {
     }
 
     /// One control step: frame t -> frame t + 1, returned to be measured and shown.
-    fn step(&mut self, schedule: &mut impl schedule::Run) -> Result<Packet, RunEnd> {
-        // Sense and decide: every robot on frame t.
+    pub(super) fn advance(
+        &mut self,
+        schedule: &mut impl schedule::Place,
+    ) -> Result<Packet, RunEnd> {
+        // Sense and decide: every robot on frame t (but those driven from outside).
         let (goal, _) = self.goal_now();
-        let decisions: Vec<Decision> =
-            schedule.map_robots(self.positions.len(), &|i| self.decide(i, goal));
+        let decisions = self.decide_all(schedule, goal);
+        self.actions.iter_mut().for_each(|a| *a = None);
         // Actuate: the velocity targets, checked.
         let targets: Vec<Vec2> = decisions.iter().map(|d| d.velocity).collect();
         if let Some(robot) = targets.iter().position(|v| !crate::geom::finite(*v)) {
@@ -140,34 +189,86 @@ impl Simulation {
         Ok(self.packet(decisions, contacts, sensed))
     }
 
-    /// Robot `i` senses the current snapshot (with noise) and its controller decides.
-    fn decide(&self, i: usize, goal: Vec2) -> Decision {
-        let w = &self.world;
-        OBSERVATION.with_borrow_mut(|obs| {
-            sensing::observe_into(
-                &self.positions,
-                &self.velocities,
-                self.neighbours.of(i),
-                &w.obstacles,
-                self.obstacle_index.as_ref(),
-                i,
-                goal,
-                w.goal.per_robot(),
-                w.sensor.range,
-                obs,
-            );
-            obs.heading = self.headings.get(i).copied();
-            obs.step = self.step;
-            if self.noise > 0.0 {
-                sensing::add_noise(
-                    obs,
-                    self.noise,
-                    &mut step_rng(self.noise_seed, self.step, i),
-                );
-            }
-            self.controller
-                .decide(obs, &mut LazyRng::new(self.controller_seed, self.step, i))
-        })
+    /// Every robot's decision at the current snapshot: its target set from outside, or its
+    /// controller's.
+    fn decide_all(&mut self, schedule: &mut impl schedule::Place, goal: Vec2) -> Vec<Decision> {
+        if matches!(self.deciders, Deciders::Team(_)) {
+            return self.decide_team(goal);
+        }
+        let n = self.positions.len();
+        let view = self.view(goal);
+        let actions = &self.actions;
+        let outside = |i: usize| actions[i].map(Decision::velocity);
+        match &self.deciders {
+            Deciders::Shared(c) => schedule.map_robots(n, &|i| {
+                outside(i).unwrap_or_else(|| view.decide(i, |obs, rng| c.decide(obs, rng)))
+            }),
+            Deciders::PerRobot { robots, .. } => schedule.map_robots(n, &|i| {
+                outside(i).unwrap_or_else(|| {
+                    // Robot i's controller is only ever used for robot i: never contended.
+                    let mut c = robots[i].lock().unwrap_or_else(|e| e.into_inner());
+                    view.decide(i, |obs, rng| c.decide(obs, rng))
+                })
+            }),
+            Deciders::Team(_) => unreachable!("a team controller decides above"),
+        }
+    }
+
+    /// A team controller's step: the observations of every robot not driven from outside,
+    /// one call.
+    fn decide_team(&mut self, goal: Vec2) -> Vec<Decision> {
+        let n = self.positions.len();
+        let mut observations = std::mem::take(&mut self.team_observations);
+        let asked: Vec<usize> = (0..n).filter(|&i| self.actions[i].is_none()).collect();
+        observations.resize_with(asked.len(), Observation::default);
+        let view = self.view(goal);
+        for (obs, &i) in observations.iter_mut().zip(&asked) {
+            view.observe_into(i, obs);
+        }
+        let mut rngs = StepRngs {
+            seed: self.controller_seed,
+            step: self.step,
+            rngs: Vec::new(),
+        };
+        let Deciders::Team(team) = &mut self.deciders else {
+            unreachable!("decide_team is called for a team controller")
+        };
+        let mut answers = team.decide_all(&observations, &mut rngs).into_iter();
+        self.team_observations = observations;
+        let mut decisions = Vec::with_capacity(n);
+        for i in 0..n {
+            decisions.push(match self.actions[i] {
+                Some(v) => Decision::velocity(v),
+                // A team controller that answers too few robots: a non-finite target, which
+                // ends the run naming the first robot left without an answer.
+                None => answers
+                    .next()
+                    .unwrap_or_else(|| Decision::velocity(Vec2::new(f64::NAN, f64::NAN))),
+            });
+        }
+        decisions
+    }
+
+    /// What the robots sense from, at the current snapshot.
+    fn view(&self, goal: Vec2) -> View<'_> {
+        View {
+            world: &self.world,
+            positions: &self.positions,
+            velocities: &self.velocities,
+            headings: &self.headings,
+            neighbours: &self.neighbours,
+            obstacle_index: self.obstacle_index.as_ref(),
+            goal,
+            step: self.step,
+            noise: self.noise,
+            noise_seed: self.noise_seed,
+            controller_seed: self.controller_seed,
+        }
+    }
+
+    /// The initial frame's packet, to be shown.
+    pub(super) fn first_packet(&self) -> Packet {
+        self.packet(Vec::new(), Default::default(), self.neighbours.clone())
     }
 
     /// The current frame, with the decisions and contacts that led to it and the sensing
@@ -196,11 +297,11 @@ impl Simulation {
     }
 
     /// Simulated time, s.
-    fn time(&self) -> f64 {
+    pub(super) fn time(&self) -> f64 {
         self.step as f64 * self.world.control_period
     }
 
-    fn goal_now(&self) -> (Vec2, bool) {
+    pub(super) fn goal_now(&self) -> (Vec2, bool) {
         self.world.goal.at(self.time())
     }
 
@@ -215,6 +316,78 @@ impl Simulation {
                 self.world.reach_threshold,
             )
             .1
+    }
+}
+
+/// The snapshot the robots sense at one step (shared by the threads deciding).
+struct View<'a> {
+    world: &'a World,
+    positions: &'a [Vec2],
+    velocities: &'a [Vec2],
+    headings: &'a [f64],
+    neighbours: &'a sensing::Neighbours,
+    obstacle_index: Option<&'a sensing::ObstacleIndex>,
+    goal: Vec2,
+    step: u64,
+    noise: f64,
+    noise_seed: u64,
+    controller_seed: u64,
+}
+
+impl View<'_> {
+    /// Robot `i`'s observation (with noise), written into `obs`.
+    fn observe_into(&self, i: usize, obs: &mut Observation) {
+        let w = self.world;
+        sensing::observe_into(
+            self.positions,
+            self.velocities,
+            self.neighbours.of(i),
+            &w.obstacles,
+            self.obstacle_index,
+            i,
+            self.goal,
+            w.goal.per_robot(),
+            w.sensor.range,
+            obs,
+        );
+        obs.heading = self.headings.get(i).copied();
+        obs.step = self.step;
+        if self.noise > 0.0 {
+            sensing::add_noise(
+                obs,
+                self.noise,
+                &mut step_rng(self.noise_seed, self.step, i),
+            );
+        }
+    }
+
+    /// Robot `i` senses and `decide` answers, with the robot's own stream.
+    fn decide(
+        &self,
+        i: usize,
+        decide: impl FnOnce(&Observation, &mut dyn rand::RngCore) -> Decision,
+    ) -> Decision {
+        OBSERVATION.with_borrow_mut(|obs| {
+            self.observe_into(i, obs);
+            decide(obs, &mut LazyRng::new(self.controller_seed, self.step, i))
+        })
+    }
+}
+
+/// The robots' streams of one step for a team controller, each seeded when first asked.
+struct StepRngs {
+    seed: u64,
+    step: u64,
+    rngs: Vec<Option<ChaCha8Rng>>,
+}
+
+impl RobotRngs for StepRngs {
+    fn robot(&mut self, robot: usize) -> &mut dyn rand::RngCore {
+        if self.rngs.len() <= robot {
+            self.rngs.resize_with(robot + 1, || None);
+        }
+        let (seed, step) = (self.seed, self.step);
+        self.rngs[robot].get_or_insert_with(|| step_rng(seed, step, robot))
     }
 }
 
