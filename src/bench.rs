@@ -3,9 +3,15 @@
 //! For each team size the generated swarm world ([`swarm_world_text`]) is simulated
 //! (a) physics only: the same rapier bodies and obstacles with constant velocity targets
 //! (straight at the goal), no sensing, controller or metrics; (b) the full headless
-//! simulation (sensing, every robot's game, physics, every metric every control step);
-//! (c) the full simulation with a Rerun recording. The variants alternate, each `repeats`
-//! times, and the medians are reported, so a noisy machine biases them alike.
+//! simulation (sensing, every robot's decision, physics, every metric every control step),
+//! without the diagnostics that change no decision ([`Controller::diagnose_every`] 0);
+//! (c) the same with the game's diagnostics as `run` computes them by default (the Nash gap
+//! of every game, the estimates and the estimation error of every frame): their cost on
+//! its own; (d) the full simulation of (b) with a Rerun recording. The variants alternate,
+//! each `repeats` times, and the medians are reported, so a noisy machine biases them
+//! alike.
+//!
+//! [`Controller::diagnose_every`]: crate::controller::Controller::diagnose_every
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -157,7 +163,10 @@ pub struct Row {
     /// Simulated seconds.
     pub simulated: f64,
     pub physics: Measurement,
+    /// The full step without diagnostics.
     pub full: Measurement,
+    /// The full step with the game's diagnostics (`run`'s default).
+    pub diagnosed: Measurement,
     pub recorded: Measurement,
     /// Mean game iterations per robot and step (full run).
     pub game_iterations: f64,
@@ -282,6 +291,7 @@ fn full(
     method: Method,
     steps: u64,
     recording: Option<&Path>,
+    diagnosed: bool,
 ) -> anyhow::Result<(f64, Counter)> {
     // The swarm recording: what `run --no-internals` writes (the game's internals are a
     // debugging aid, on by default for `run` up to 100 robots, and far larger).
@@ -299,6 +309,9 @@ fn full(
         .method(method)
         .steps(steps)
         .observer(&mut summary);
+    if !diagnosed {
+        run = run.diagnose_every(0);
+    }
     if let Some(r) = recorder.as_mut() {
         run = run.observer(r);
     }
@@ -343,8 +356,8 @@ pub fn run(
 /// One drive's measurements over the repeats.
 #[derive(Default)]
 struct Tally {
-    walls: [Vec<f64>; 3],
-    peaks: [u64; 3],
+    walls: [Vec<f64>; 4],
+    peaks: [u64; 4],
     bytes: Option<u64>,
     iterations: f64,
     eigensolver: f64,
@@ -375,27 +388,31 @@ impl Tally {
         walls[0].push(physics_only(world, steps)?);
         peaks[0] = peaks[0].max(peak_memory());
         reset_peak_memory();
-        let (wall, c) = full(world, method, steps, None)?;
+        let (wall, c) = full(world, method, steps, None, false)?;
         walls[1].push(wall);
         peaks[1] = peaks[1].max(peak_memory());
         self.iterations = c.iterations as f64 / c.decisions.max(1) as f64;
         self.eigensolver = c.eigensolver as f64 / c.frames.max(1) as f64;
+        reset_peak_memory();
+        walls[2].push(full(world, method, steps, None, true)?.0);
+        peaks[2] = peaks[2].max(peak_memory());
         let path: PathBuf =
             scratch.join(format!("bench_{n}_{}_{}.rrd", method.name(), drive.name()));
         reset_peak_memory();
-        walls[2].push(full(world, method, steps, Some(&path))?.0);
-        peaks[2] = peaks[2].max(peak_memory());
+        walls[3].push(full(world, method, steps, Some(&path), false)?.0);
+        peaks[3] = peaks[3].max(peak_memory());
         self.bytes = Some(std::fs::metadata(&path)?.len());
         std::fs::remove_file(&path)?;
         progress(&format!(
             "{n} robots, {}, {}, repeat {}/{repeats}: physics {:.2} s, full {:.2} s, \
-             recorded {:.2} s",
+             diagnosed {:.2} s, recorded {:.2} s",
             method.name(),
             drive.name(),
             r + 1,
             walls[0][r],
             walls[1][r],
-            walls[2][r]
+            walls[2][r],
+            walls[3][r]
         ));
         Ok(())
     }
@@ -406,7 +423,7 @@ impl Tally {
             wall: median(&self.walls[k]),
             walls: self.walls[k].clone(),
             peak_memory: self.peaks[k],
-            recording_bytes: if k == 2 { self.bytes } else { None },
+            recording_bytes: if k == 3 { self.bytes } else { None },
         };
         Row {
             robots,
@@ -416,7 +433,8 @@ impl Tally {
             simulated: self.steps as f64 * self.control_period,
             physics: m(0),
             full: m(1),
-            recorded: m(2),
+            diagnosed: m(2),
+            recorded: m(3),
             game_iterations: self.iterations,
             eigensolver_iterations: self.eigensolver,
         }
@@ -427,14 +445,15 @@ impl Tally {
 pub fn table(rows: &[Row]) -> String {
     let mut s = String::from(
         "| robots | method | drive | physics RTF | full RTF | recorded RTF | full robot-steps/s | \
-         full/physics | recorded/full | B/robot/frame | peak MB (phys/full/rec) | \
-         game it. | eig. it. |\n|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|\n",
+         full/physics | diagnosed/full | recorded/full | B/robot/frame | \
+         peak MB (phys/full/diag/rec) | game it. | eig. it. |\n\
+         |---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|\n",
     );
     let mb = |b: u64| b as f64 / (1024.0 * 1024.0);
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.1} | {:.0} / {:.0} / \
-             {:.0} | {:.1} | {:.0} |\n",
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.1} | \
+             {:.0} / {:.0} / {:.0} / {:.0} | {:.1} | {:.0} |\n",
             r.robots,
             r.method.name(),
             r.drive.name(),
@@ -443,10 +462,12 @@ pub fn table(rows: &[Row]) -> String {
             r.rtf(&r.recorded),
             r.robot_steps_per_second(&r.full),
             r.full.wall / r.physics.wall,
+            r.diagnosed.wall / r.full.wall,
             r.recorded.wall / r.full.wall,
             r.bytes_per_robot_frame(),
             mb(r.physics.peak_memory),
             mb(r.full.peak_memory),
+            mb(r.diagnosed.peak_memory),
             mb(r.recorded.peak_memory),
             r.game_iterations,
             r.eigensolver_iterations,

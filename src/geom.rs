@@ -324,6 +324,14 @@ pub fn finite(v: Vec2) -> bool {
     v.x.is_finite() && v.y.is_finite()
 }
 
+/// Geometric centre of points (the origin for none).
+pub fn centroid(positions: &[Vec2]) -> Vec2 {
+    if positions.is_empty() {
+        return Vec2::zeros();
+    }
+    positions.iter().sum::<Vec2>() / positions.len() as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,4 +22,5 @@ pub mod record;
 pub mod sensing;
 pub mod sim;
 pub mod summary;
+pub mod text;
 pub mod world;

@@ -1,5 +1,7 @@
 //! The examples run as a user runs them, and do what they say.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -119,4 +121,101 @@ fn custom_controller_is_recorded_and_evaluated_beside_the_game() {
     assert!(summary.contains("| potential-field | 2 |"), "{summary}");
     assert!(out.contains("| potential-field | 2 |"), "{out}");
     assert!(dir.path().join("eval/figures/obstacle_field.png").exists());
+}
+
+#[test]
+fn step_by_step_drives_robot_0_among_game_robots_and_prints_the_team_every_50_steps() {
+    let out = output_of(
+        example("step_by_step")
+            .arg(world("obstacle_field"))
+            .arg("300"),
+    );
+    assert!(
+        out.contains("12 robots, controller game, robot 0 driven towards"),
+        "{out}"
+    );
+    // One row every 50 steps: step, time, robot 0's position and distance to its target,
+    // cohesion, connectivity, robots arrived, contacts.
+    let rows: Vec<Vec<f64>> = out
+        .lines()
+        .filter_map(|l| {
+            l.split_whitespace()
+                .map(|x| x.parse::<f64>().ok())
+                .collect::<Option<Vec<f64>>>()
+        })
+        .collect();
+    assert_eq!(
+        rows.iter().map(|r| r[0] as u64).collect::<Vec<_>>(),
+        [50, 100, 150, 200, 250, 300],
+        "{out}"
+    );
+    for r in &rows {
+        assert_eq!(r.len(), 9, "{r:?}");
+        assert!(r.iter().all(|x| x.is_finite()), "{r:?}");
+        assert!((0.0..=100.0).contains(&r[6]), "connectivity {r:?}");
+    }
+    // Robot 0 closes on its target, 3 m away at the start.
+    let to_target: Vec<f64> = rows.iter().map(|r| r[4]).collect();
+    assert!(
+        to_target[0] < 3.0 && *to_target.last().unwrap() < 0.3,
+        "{out}"
+    );
+    assert!(out.contains("ended: step limit at step 300"), "{out}");
+}
+
+#[test]
+fn custom_metric_reaches_the_summary_the_recording_and_runs_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = output_of(
+        example("custom_metric")
+            .args(["--runs", "2", "--out"])
+            .arg(dir.path()),
+    );
+    // The summary's metric table has the spread's line (final, mean).
+    let line = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("spread "))
+        .unwrap_or_else(|| panic!("no spread line: {out}"));
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .skip(1)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert!(v.len() == 2 && v.iter().all(|x| *x > 0.0), "{line}");
+    // runs.csv: the two columns at the end, a value in every row.
+    let runs = std::fs::read_to_string(dir.path().join("eval/runs.csv")).unwrap();
+    let mut lines = runs.lines();
+    let header = lines.next().unwrap();
+    assert!(header.ends_with(",spread_final,spread_mean"), "{header}");
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 3 * 2 * 2);
+    for r in rows {
+        let last: f64 = r.rsplit(',').next().unwrap().parse().unwrap();
+        assert!(last > 0.0, "{r}");
+    }
+    // The recording: one spread value per frame under metrics/user/spread.
+    let rrd = dir.path().join("obstacle_field.rrd");
+    let Some(tools) = common::rerun_tools() else {
+        return;
+    };
+    let counted = tools.python(
+        r#"
+import sys
+from rerun.experimental import RrdReader
+n = 0
+for chunk in RrdReader(sys.argv[1]).stream():
+    if chunk.entity_path == "/metrics/user/spread" and not chunk.is_static:
+        n += chunk.to_record_batch().num_rows
+print(n)
+"#,
+        [&rrd],
+    );
+    let frames: usize = counted.trim().parse().unwrap();
+    let steps: usize = out
+        .lines()
+        .find_map(|l| l.strip_prefix("steps            "))
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no steps line: {out}"));
+    assert_eq!(frames, steps + 1, "{out}");
 }

@@ -249,8 +249,14 @@ impl Controller for GameController {
         }
     }
 
+    /// `steps` 0: neither the Nash gap nor the estimates (what only diagnostics need).
     fn diagnose_every(&mut self, steps: u64) {
-        self.gap_every = steps.max(1);
+        if steps == 0 {
+            self.measure_gap = false;
+            self.keep_estimates = false;
+        } else {
+            self.gap_every = steps;
+        }
     }
 }
 

@@ -129,7 +129,8 @@ pub trait Controller: Send + Sync {
     /// Asks the controller to compute its costly diagnostics (those that do not change its
     /// decisions) only at every `steps`-th control step: 1, the default, at every step.
     /// `eval --gap-every` calls it; the game measures its Nash gap at the steps
-    /// [`Observation::step`] a multiple of `steps`. Controllers without such diagnostics
+    /// [`Observation::step`] a multiple of `steps`. 0: none of them (the game then neither
+    /// measures its gap nor keeps its estimates). Controllers without such diagnostics
     /// ignore it.
     fn diagnose_every(&mut self, steps: u64) {
         let _ = steps;
@@ -234,21 +235,6 @@ impl Method {
     /// The method called `name`.
     pub fn parse(name: &str) -> Option<Method> {
         Method::ALL.into_iter().find(|m| m.name() == name)
-    }
-
-    /// The controller this method runs in `world` (with the world's game parameters,
-    /// control period and speed limit). With differential-drive robots, ORCA's agent radius
-    /// grows by the tracking law's margin ([`crate::kinematics::orca_margin`]).
-    pub fn controller(self, world: &crate::world::World) -> Box<dyn Controller> {
-        let (period, speed) = (world.control_period, world.team.max_speed);
-        match (self, world.team.kinematics.differential()) {
-            (Method::Orca, Some(drive)) => {
-                let mut params = orca::OrcaParams::for_tau(world.game.tau);
-                params.radius += crate::kinematics::orca_margin(drive, period);
-                Box::new(orca::Orca::new(params, period, speed))
-            }
-            _ => self.controller_for(&world.game, period, speed),
-        }
     }
 
     /// The controller this method runs with the game parameters `params` (the baselines

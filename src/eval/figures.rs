@@ -267,23 +267,6 @@ struct Point {
     defaults: bool,
 }
 
-/// The points not dominated by another (no other has at most the x and at least the y, one
-/// of them strictly): the Pareto front of fewer contacts (or less cohesion error) and more
-/// successes, in increasing x.
-pub(super) fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
-    let mut front: Vec<usize> = (0..points.len())
-        .filter(|&i| {
-            let (x, y) = points[i];
-            !points
-                .iter()
-                .any(|&(a, b)| a <= x && b >= y && (a < x || b > y))
-        })
-        .collect();
-    front.sort_by(|&i, &j| points[i].0.total_cmp(&points[j].0));
-    front.dedup_by(|i, j| points[*i] == points[*j]);
-    front
-}
-
 /// A variant's colour in the trade-off figure.
 fn variant_color(v: usize) -> RGBColor {
     let p = Palette99::pick(v).to_rgba();
@@ -438,7 +421,7 @@ fn draw_tradeoff_panels<DB: DrawingBackend>(
             .label_style(("sans-serif", 14).into_font())
             .draw()
             .map_err(err)?;
-        let front = pareto(
+        let front = super::table::pareto(
             &xs.iter()
                 .zip(points)
                 .map(|((x, _), p)| (*x, p.y.1))

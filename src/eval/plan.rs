@@ -44,6 +44,14 @@ impl MetricSpec {
         make: impl Fn(&World) -> Box<dyn crate::sim::Metric> + Send + Sync + 'static,
     ) -> anyhow::Result<Self> {
         crate::sim::check_metric_name(name)?;
+        let columns = [format!("{name}_final"), format!("{name}_mean")];
+        anyhow::ensure!(
+            !super::table::HEADER
+                .split(',')
+                .any(|c| columns.iter().any(|n| n == c)),
+            "metric name {name:?}: its columns {} are runs.csv's own",
+            columns.join(", ")
+        );
         Ok(Self {
             name: name.to_owned(),
             factory: Some(std::sync::Arc::new(make)),
@@ -450,10 +458,7 @@ impl Plan {
     }
 }
 
-/// Formats a number the way outputs print it: the shortest text that reads back the same.
-pub fn fmt_num(x: f64) -> String {
-    format!("{x}")
-}
+pub use crate::text::fmt_num;
 
 /// `--shard K/N`: the K-th (1-based) of N interleaved shares of the run list.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

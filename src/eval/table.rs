@@ -666,7 +666,7 @@ fn sweep_reading(plan: &Plan, w: usize, records: &[Option<RunRecord>]) -> String
         .collect();
     let variants = plan.variants();
     let name = |r: &TableRow| format!("{} {}", r.label, plan.variant_label(&variants[r.variant]));
-    let front = super::figures::pareto(
+    let front = pareto(
         &rows
             .iter()
             .map(|r| (r.robot_robot_contacts_per_run, r.success_rate))
@@ -700,4 +700,21 @@ fn sweep_reading(plan: &Plan, w: usize, records: &[Option<RunRecord>]) -> String
         }
     );
     s
+}
+
+/// The points not dominated by another (no other has at most the x and at least the y, one
+/// of them strictly): the Pareto front of fewer contacts (or less cohesion error) and more
+/// successes, in increasing x.
+pub(super) fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut front: Vec<usize> = (0..points.len())
+        .filter(|&i| {
+            let (x, y) = points[i];
+            !points
+                .iter()
+                .any(|&(a, b)| a <= x && b >= y && (a < x || b > y))
+        })
+        .collect();
+    front.sort_by(|&i, &j| points[i].0.total_cmp(&points[j].0));
+    front.dedup_by(|i, j| points[*i] == points[*j]);
+    front
 }

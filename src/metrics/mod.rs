@@ -158,13 +158,7 @@ pub fn distance_to_goal(
 /// Team size from which cohesion and connectivity are computed side by side (rayon).
 const PARALLEL_METRICS_FROM: usize = 500;
 
-/// Geometric centre of the team.
-pub fn centroid(positions: &[Vec2]) -> Vec2 {
-    if positions.is_empty() {
-        return Vec2::zeros();
-    }
-    positions.iter().sum::<Vec2>() / positions.len() as f64
-}
+pub use crate::geom::centroid;
 
 /// Mean pairwise distance, exactly (all pairs).
 pub fn cohesion(positions: &[Vec2]) -> f64 {

@@ -322,10 +322,7 @@ pub fn check_metric_name(name: &str) -> anyhow::Result<()> {
     );
     let mut builtin = false;
     Metrics::default().values(&mut |n, _| builtin |= n == name);
-    anyhow::ensure!(
-        !builtin && !crate::eval::HEADER.split(',').any(|c| c.starts_with(name)),
-        "metric name {name:?} is taken by a built-in metric or a runs.csv column"
-    );
+    anyhow::ensure!(!builtin, "metric name {name:?} is a built-in metric's");
     Ok(())
 }
 

@@ -50,7 +50,7 @@ pub enum WorldError {
         message: String,
     },
     /// A `--set PATH=VALUE` that cannot apply: no such field, or not a number.
-    #[error("{path}: --set {field}={}: {message}", crate::eval::fmt_num(*value))]
+    #[error("{path}: --set {field}={}: {message}", crate::text::fmt_num(*value))]
     Setting {
         path: PathBuf,
         field: String,
@@ -110,7 +110,7 @@ impl Goal {
     pub fn at(&self, t: f64) -> (Vec2, bool) {
         match self {
             Goal::Fixed(g) => (*g, true),
-            Goal::PerRobot { goals, .. } => (crate::metrics::centroid(goals), true),
+            Goal::PerRobot { goals, .. } => (crate::geom::centroid(goals), true),
             Goal::Moving { waypoints, speed } => {
                 let mut left = speed * t.max(0.0);
                 for w in waypoints.windows(2) {
@@ -341,7 +341,7 @@ impl World {
                 sym(&mut rng, r.start_offset.y),
             );
             let rot = sym(&mut rng, r.start_rotation);
-            let c = crate::metrics::centroid(&self.team.start);
+            let c = crate::geom::centroid(&self.team.start);
             let start: Vec<Vec2> = self
                 .team
                 .start
@@ -527,5 +527,24 @@ impl World {
         );
         let _ = write!(s, "  seed: {}", self.seed);
         s
+    }
+}
+
+/// The built-in methods as the world runs them (here, beside the world they read, so that
+/// `controller` never looks up to `world`).
+impl crate::controller::Method {
+    /// The controller this method runs in `world` (with the world's game parameters,
+    /// control period and speed limit). With differential-drive robots, ORCA's agent radius
+    /// grows by the tracking law's margin ([`crate::kinematics::orca_margin`]).
+    pub fn controller(self, world: &World) -> Box<dyn crate::controller::Controller> {
+        let (period, speed) = (world.control_period, world.team.max_speed);
+        match (self, world.team.kinematics.differential()) {
+            (crate::controller::Method::Orca, Some(drive)) => {
+                let mut params = crate::controller::orca::OrcaParams::for_tau(world.game.tau);
+                params.radius += crate::kinematics::orca_margin(drive, period);
+                Box::new(crate::controller::orca::Orca::new(params, period, speed))
+            }
+            _ => self.controller_for(&world.game, period, speed),
+        }
     }
 }

@@ -162,7 +162,7 @@ pub fn value_in(text: &str, path: &Path, field: &str) -> Option<f64> {
 /// `--set a=1 --set b=2`, for messages.
 pub fn describe(set: &[(String, f64)]) -> String {
     set.iter()
-        .map(|(p, v)| format!("--set {p}={}", crate::eval::fmt_num(*v)))
+        .map(|(p, v)| format!("--set {p}={}", crate::text::fmt_num(*v)))
         .collect::<Vec<_>>()
         .join(" ")
 }
