@@ -116,7 +116,9 @@ impl Config {
 
     /// A controller of the library's user, called `name` in the outputs, at `noise`; `make`
     /// builds it for each run's world. `name` may not be a built-in method's, and must be
-    /// a word (letters, digits, `-`, `_`).
+    /// a word (letters, digits, `-`, `_`); it is the controller's own
+    /// ([`crate::controller::Controller::name`]): a run whose controller is called otherwise
+    /// fails before it starts.
     pub fn custom(
         name: &str,
         noise: f64,
@@ -155,7 +157,17 @@ impl Config {
         world: &World,
     ) -> anyhow::Result<Box<dyn crate::controller::Controller>> {
         match &self.factory {
-            Some(f) => Ok(f(world)),
+            Some(f) => {
+                let c = f(world);
+                // One name: the configuration's is the controller's (runs.csv's method).
+                anyhow::ensure!(
+                    c.name() == self.method,
+                    "configuration {:?} made a controller called {:?}: Controller::name must be the name given to Config::custom",
+                    self.method,
+                    c.name()
+                );
+                Ok(c)
+            }
             None => bail!(
                 "configuration {} has no controller (a plan read back from plan.txt)",
                 self.label()
