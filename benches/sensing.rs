@@ -55,10 +55,7 @@ impl Case {
             name: name.into(),
             grid: sensing::ObstacleIndex::grid(&obstacles, range),
             tree: sensing::ObstacleIndex::tree(&obstacles, range),
-            picks_grid: matches!(
-                sensing::ObstacleIndex::new(&obstacles, range),
-                sensing::ObstacleIndex::Grid { .. }
-            ),
+            picks_grid: sensing::ObstacleIndex::new(&obstacles, range).is_grid(),
             obstacles,
             points,
             range,

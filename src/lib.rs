@@ -10,6 +10,8 @@
 //! output by implementing [`sim::Observer`]; `examples/` shows both, and how to evaluate a
 //! controller beside the paper's methods ([`eval::Config::custom`]).
 
+// The command line's `bench` (the swarm world and its timing), not a library interface.
+#[doc(hidden)]
 pub mod bench;
 pub mod controller;
 pub mod eval;

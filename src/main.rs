@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 
 use gamenav::controller::Method;
 use gamenav::eval::{self, Config, Plan, Shard};
@@ -53,198 +53,203 @@ enum Command {
     /// Prints a summary at the end: steps, simulated and wall time, the step the goal was
     /// reached, final and mean metrics, contacts and game iterations. Open the recording
     /// with `rerun recordings/<world>.rrd`.
-    Run {
-        /// World file (RON).
-        #[arg(default_value = "worlds/obstacle_field.ron")]
-        world: PathBuf,
-        /// Recording to write [default: recordings/<world file stem>.rrd].
-        #[arg(long, value_name = "FILE")]
-        out: Option<PathBuf>,
-        /// Replace the world file's seed.
-        #[arg(long, value_name = "N")]
-        seed: Option<u64>,
-        /// Set a numeric world-file field, by its path in the schema (e.g.
-        /// `--set controller.tau=0.7 --set team.max_acceleration=2`); the changed world is
-        /// validated, and its recording carries it (`--reproduce` re-runs it). Repeatable.
-        #[arg(long = "set", value_name = "PATH=VALUE", conflicts_with = "reproduce")]
-        set: Vec<world::set::Setting>,
-        /// Replace the world's step limit (control steps).
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=world::MAX_STEPS))]
-        steps: Option<u64>,
-        /// Do not write a recording.
-        #[arg(long)]
-        no_record: bool,
-        /// Measure the game's Nash gap only in the games of every N-th control step (it
-        /// never changes a decision; each measured game costs about a third more); 1: every
-        /// game.
-        #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "reproduce")]
-        gap_every: u64,
-        /// Run randomised instance K of the world (see `randomize` in the world file)
-        /// instead of the file as written.
-        #[arg(long, value_name = "K")]
-        instance: Option<u64>,
-        /// Method to run instead of the world's own: game, game-no-cohesion,
-        /// game-no-obstacle, greedy, random, orca.
-        #[arg(long, value_name = "M", value_parser = parse_method)]
-        method: Option<Method>,
-        /// Sensor noise: standard deviation of each sensed position, per axis, as a fraction
-        /// of the sensed distance (0.1 = 10%).
-        #[arg(long, value_name = "X", default_value = "0", value_parser = parse_noise)]
-        noise: f64,
-        /// Stop with exit code 3 at the first contact between a robot and another robot or
-        /// an obstacle, saying where (the recording keeps the frames up to it).
-        #[arg(long)]
-        strict: bool,
-        /// Overwrite FILE even if it is not a Rerun recording.
-        #[arg(long)]
-        force: bool,
-        /// Also write the run's row of runs.csv (with its header) to FILE.
-        #[arg(long, value_name = "FILE")]
-        csv: Option<PathBuf>,
-        /// Re-run exactly the run FILE.rrd records (its world file's text, seed, instance,
-        /// method, noise and step limit are stored in it), recording to --out [default:
-        /// FILE.reproduced.rrd beside it]. The trajectory is bit-identical: compare the
-        /// summaries' trajectory hashes.
-        #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["seed", "instance", "method", "noise", "steps"])]
-        reproduce: Option<PathBuf>,
-        /// Record the game's internals (each robot's strategy, its neighbours' estimated
-        /// strategies, its sensing disk, its cost terms, Nash residual and iterations)
-        /// [default: for teams of up to 100 robots].
-        #[arg(long, conflicts_with = "no_internals")]
-        internals: bool,
-        /// Do not record the game's internals.
-        #[arg(long)]
-        no_internals: bool,
-        /// Also stream the run live to a Rerun Viewer (or gRPC server) at URL, beside the
-        /// recording file (Rerun's --connect) [default URL:
-        /// rerun+http://127.0.0.1:9876/proxy]. A Viewer that is not there or goes away is
-        /// said once on stderr; the run goes on and the file is complete.
-        #[arg(long, value_name = "URL", num_args = 0..=1,
-              default_missing_value = gamenav::record::live::DEFAULT_CONNECT_URL,
-              conflicts_with_all = ["spawn", "stdout"])]
-        connect: Option<String>,
-        /// Start a Rerun Viewer (the `rerun` binary on PATH) and stream the run live to it,
-        /// beside the recording file (Rerun's --spawn).
-        #[arg(long, conflicts_with = "stdout")]
-        spawn: bool,
-        /// Stream the recording to the standard output as well (Rerun's --stdout), e.g.
-        /// `gamenav run --stdout | rerun -`; the summary then goes to stderr.
-        #[arg(long, short = 'o')]
-        stdout: bool,
-        /// The recording file (Rerun's --save; the same as --out).
-        #[arg(long, value_name = "FILE", conflicts_with = "out")]
-        save: Option<PathBuf>,
-        /// Pace the run so that simulated time advances at FACTOR times wall time [default
-        /// FACTOR: 1], for watching it live; without it the run goes as fast as it can.
-        #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1",
-              value_parser = parse_factor)]
-        realtime: Option<f64>,
-    },
+    Run(RunArgs),
     /// Evaluate methods over randomised instances of worlds, in parallel, and write
     /// runs.csv, contacts.csv, curves.csv, summary.md and figures into DIR.
     ///
     /// Without --methods and --noise it runs the paper's evaluation and ORCA: the paper's
     /// five methods and `orca` without noise, and `game` with 10% noise (--paper leaves
     /// ORCA out). With either, it runs every method at every noise level.
-    Eval {
-        /// World files [default: the three paper worlds].
-        #[arg(long, num_args = 1.., value_name = "W")]
-        worlds: Vec<PathBuf>,
-        /// Methods [default: the paper's five and orca].
-        #[arg(long, num_args = 1.., value_name = "M", value_parser = parse_method)]
-        methods: Vec<Method>,
-        /// Sensor-noise levels [default: 0, and 0.1 for game].
-        #[arg(long, num_args = 1.., value_name = "X", value_parser = parse_noise)]
-        noise: Vec<f64>,
-        /// Exactly the paper's evaluation: its five methods without noise and `game` with
-        /// 10% noise, without ORCA (1,800 runs on the paper worlds).
-        #[arg(long, conflicts_with_all = ["methods", "noise"])]
-        paper: bool,
-        /// Instances per world and configuration.
-        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
-        runs: u64,
-        /// Output directory.
-        #[arg(long, default_value = "eval", value_name = "DIR")]
-        out: PathBuf,
-        /// Parallel jobs [default: the number of cores].
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
-        jobs: Option<u64>,
-        /// Run only the K-th of N interleaved shares of the run list (1 <= K <= N); combine
-        /// the shard directories with `gamenav merge`.
-        #[arg(long, value_name = "K/N")]
-        shard: Option<Shard>,
-        /// Also write a recording (with the game's internals) of every failed run (goal not
-        /// reached, contact, deadlock, timeout) into DIR/failures/, listed in summary.md
-        /// with the command that replays each.
-        #[arg(long)]
-        record_failures: bool,
-        /// Continue the evaluation in DIR (interrupted, or stopped by a time limit): run
-        /// only the runs its journal lacks, with the same options (and --shard) as before;
-        /// refused when DIR holds another evaluation. In a fresh DIR it starts one.
-        #[arg(long)]
-        resume: bool,
-        /// Sweep a numeric world-file field over VALUES, a list (`controller.tau=0.6,0.7`)
-        /// or an inclusive range START:STOP:STEP (`controller.tau=0.6:0.8:0.05`).
-        /// Repeatable: the evaluation runs every combination of the values with every
-        /// configuration, on the same instances; runs.csv gets a column per PATH.
-        #[arg(long = "set", value_name = "PATH=VALUES")]
-        set: Vec<world::set::Setting>,
-        /// Measure the game's Nash gap in the games of every N-th control step (1: every
-        /// game). The gap never changes a run, only the gap columns; each measured game
-        /// costs about a third more.
-        #[arg(long, value_name = "N", default_value_t = eval::GAP_EVERY, value_parser = clap::value_parser!(u64).range(1..))]
-        gap_every: u64,
-    },
+    Eval(EvalArgs),
     /// Combine the output directories of `eval --shard` runs into the files an unsharded
     /// evaluation writes.
-    Merge {
-        /// Shard directories.
-        #[arg(required = true, num_args = 1..)]
-        dirs: Vec<PathBuf>,
-        /// Output directory.
-        #[arg(long, default_value = "eval", value_name = "DIR")]
-        out: PathBuf,
-    },
+    Merge(MergeArgs),
     /// Measure what a swarm costs: physics only, the full headless simulation and the full
     /// simulation with recording, side by side, on the generated swarm world.
     ///
     /// Prints, per team size, the real-time factor of each variant, robot-steps per second,
     /// the ratios full/physics and recorded/full, recording bytes per robot per frame, peak
     /// memory, and game and eigensolver iterations (medians of --repeats alternating runs).
-    Bench {
-        /// Team sizes.
-        #[arg(long, value_delimiter = ',', default_value = "100,1000,10000", value_parser = clap::value_parser!(u64).range(1..=100_000))]
-        robots: Vec<u64>,
-        /// Simulated seconds per run.
-        #[arg(long, default_value_t = 10.0, value_parser = parse_seconds)]
-        seconds: f64,
-        /// Runs of each variant (the median is reported).
-        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
-        repeats: u64,
-        /// Methods, compared side by side.
-        #[arg(long, value_delimiter = ',', default_value = "game", value_parser = parse_method)]
-        method: Vec<Method>,
-        /// The robots' drives, measured side by side (each repeat runs every drive):
-        /// `holonomic` (the swarm world's) and `diff-drive` (the same swarm with the
-        /// differential drive of the *_diff_drive.ron worlds).
-        #[arg(long, value_delimiter = ',', default_value = "holonomic", value_parser = parse_drive)]
-        drive: Vec<gamenav::bench::Drive>,
-        /// Where the recordings are written while measuring (deleted afterwards).
-        #[arg(long, default_value = "recordings", value_name = "DIR")]
-        scratch: PathBuf,
-        /// Print the swarm world of N robots as RON (worlds/swarm_10k.ron is N = 10000)
-        /// and exit.
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000))]
-        world_text: Option<u64>,
-    },
+    Bench(BenchArgs),
     /// Load and validate a world file, and print what it holds.
-    Check {
-        /// World file (RON).
-        world: PathBuf,
-        /// Set a numeric world-file field first (as `run --set`). Repeatable.
-        #[arg(long = "set", value_name = "PATH=VALUE")]
-        set: Vec<world::set::Setting>,
-    },
+    Check(CheckArgs),
+}
+
+/// `gamenav run`: one world simulated and recorded.
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// World file (RON).
+    #[arg(default_value = "worlds/obstacle_field.ron")]
+    world: PathBuf,
+    /// Recording to write [default: recordings/<world file stem>.rrd].
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Replace the world file's seed.
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// Set a numeric world-file field, by its path in the schema (e.g.
+    /// `--set controller.tau=0.7 --set team.max_acceleration=2`); the changed world is
+    /// validated, and its recording carries it (`--reproduce` re-runs it). Repeatable.
+    #[arg(long = "set", value_name = "PATH=VALUE", conflicts_with = "reproduce")]
+    set: Vec<world::set::Setting>,
+    /// Replace the world's step limit (control steps).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=world::MAX_STEPS))]
+    steps: Option<u64>,
+    /// Do not write a recording.
+    #[arg(long)]
+    no_record: bool,
+    /// Measure the game's Nash gap only in the games of every N-th control step (it
+    /// never changes a decision; each measured game costs about a third more); 1: every
+    /// game.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "reproduce")]
+    gap_every: u64,
+    /// Run randomised instance K of the world (see `randomize` in the world file)
+    /// instead of the file as written.
+    #[arg(long, value_name = "K")]
+    instance: Option<u64>,
+    /// Method to run instead of the world's own: game, game-no-cohesion,
+    /// game-no-obstacle, greedy, random, orca.
+    #[arg(long, value_name = "M", value_parser = parse_method)]
+    method: Option<Method>,
+    /// Sensor noise: standard deviation of each sensed position, per axis, as a fraction
+    /// of the sensed distance (0.1 = 10%).
+    #[arg(long, value_name = "X", default_value = "0", value_parser = parse_noise)]
+    noise: f64,
+    /// Stop with exit code 3 at the first contact between a robot and another robot or
+    /// an obstacle, saying where (the recording keeps the frames up to it).
+    #[arg(long)]
+    strict: bool,
+    /// Overwrite FILE even if it is not a Rerun recording.
+    #[arg(long)]
+    force: bool,
+    /// Also write the run's row of runs.csv (with its header) to FILE.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Re-run exactly the run FILE.rrd records (its world file's text, seed, instance,
+    /// method, noise and step limit are stored in it), recording to --out [default:
+    /// FILE.reproduced.rrd beside it]. The trajectory is bit-identical: compare the
+    /// summaries' trajectory hashes.
+    #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["seed", "instance", "method", "noise", "steps"])]
+    reproduce: Option<PathBuf>,
+    /// Record the game's internals (each robot's strategy, its neighbours' estimated
+    /// strategies, its sensing disk, its cost terms, Nash residual and iterations)
+    /// [default: for teams of up to 100 robots].
+    #[arg(long, conflicts_with = "no_internals")]
+    internals: bool,
+    /// Do not record the game's internals.
+    #[arg(long)]
+    no_internals: bool,
+    /// The recording's sinks beside its file: `--connect [URL]`, `--spawn`, `--stdout`,
+    /// `--save`.
+    #[command(flatten)]
+    sink: gamenav::record::SinkArgs,
+    /// Pace the run so that simulated time advances at FACTOR times wall time [default
+    /// FACTOR: 1], for watching it live; without it the run goes as fast as it can.
+    #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1",
+          value_parser = parse_factor)]
+    realtime: Option<f64>,
+}
+
+/// `gamenav eval`: methods evaluated over randomised instances of worlds.
+#[derive(Args, Debug)]
+struct EvalArgs {
+    /// World files [default: the three paper worlds].
+    #[arg(long, num_args = 1.., value_name = "W")]
+    worlds: Vec<PathBuf>,
+    /// Methods [default: the paper's five and orca].
+    #[arg(long, num_args = 1.., value_name = "M", value_parser = parse_method)]
+    methods: Vec<Method>,
+    /// Sensor-noise levels [default: 0, and 0.1 for game].
+    #[arg(long, num_args = 1.., value_name = "X", value_parser = parse_noise)]
+    noise: Vec<f64>,
+    /// Exactly the paper's evaluation: its five methods without noise and `game` with
+    /// 10% noise, without ORCA (1,800 runs on the paper worlds).
+    #[arg(long, conflicts_with_all = ["methods", "noise"])]
+    paper: bool,
+    /// Instances per world and configuration.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    runs: u64,
+    /// Output directory.
+    #[arg(long, default_value = "eval", value_name = "DIR")]
+    out: PathBuf,
+    /// Parallel jobs [default: the number of cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
+    jobs: Option<u64>,
+    /// Run only the K-th of N interleaved shares of the run list (1 <= K <= N); combine
+    /// the shard directories with `gamenav merge`.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<Shard>,
+    /// Also write a recording (with the game's internals) of every failed run (goal not
+    /// reached, contact, deadlock, timeout) into DIR/failures/, listed in summary.md
+    /// with the command that replays each.
+    #[arg(long)]
+    record_failures: bool,
+    /// Continue the evaluation in DIR (interrupted, or stopped by a time limit): run
+    /// only the runs its journal lacks, with the same options (and --shard) as before;
+    /// refused when DIR holds another evaluation. In a fresh DIR it starts one.
+    #[arg(long)]
+    resume: bool,
+    /// Sweep a numeric world-file field over VALUES, a list (`controller.tau=0.6,0.7`)
+    /// or an inclusive range START:STOP:STEP (`controller.tau=0.6:0.8:0.05`).
+    /// Repeatable: the evaluation runs every combination of the values with every
+    /// configuration, on the same instances; runs.csv gets a column per PATH.
+    #[arg(long = "set", value_name = "PATH=VALUES")]
+    set: Vec<world::set::Setting>,
+    /// Measure the game's Nash gap in the games of every N-th control step (1: every
+    /// game). The gap never changes a run, only the gap columns; each measured game
+    /// costs about a third more.
+    #[arg(long, value_name = "N", default_value_t = eval::GAP_EVERY, value_parser = clap::value_parser!(u64).range(1..))]
+    gap_every: u64,
+}
+
+/// `gamenav merge`: the shards of an evaluation combined.
+#[derive(Args, Debug)]
+struct MergeArgs {
+    /// Shard directories.
+    #[arg(required = true, num_args = 1..)]
+    dirs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long, default_value = "eval", value_name = "DIR")]
+    out: PathBuf,
+}
+
+/// `gamenav bench`: what a swarm costs.
+#[derive(Args, Debug)]
+struct BenchArgs {
+    /// Team sizes.
+    #[arg(long, value_delimiter = ',', default_value = "100,1000,10000", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    robots: Vec<u64>,
+    /// Simulated seconds per run.
+    #[arg(long, default_value_t = 10.0, value_parser = parse_seconds)]
+    seconds: f64,
+    /// Runs of each variant (the median is reported).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
+    repeats: u64,
+    /// Methods, compared side by side.
+    #[arg(long, value_delimiter = ',', default_value = "game", value_parser = parse_method)]
+    method: Vec<Method>,
+    /// The robots' drives, measured side by side (each repeat runs every drive):
+    /// `holonomic` (the swarm world's) and `diff-drive` (the same swarm with the
+    /// differential drive of the *_diff_drive.ron worlds).
+    #[arg(long, value_delimiter = ',', default_value = "holonomic", value_parser = parse_drive)]
+    drive: Vec<gamenav::bench::Drive>,
+    /// Where the recordings are written while measuring (deleted afterwards).
+    #[arg(long, default_value = "recordings", value_name = "DIR")]
+    scratch: PathBuf,
+    /// Print the swarm world of N robots as RON (worlds/swarm_10k.ron is N = 10000)
+    /// and exit.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    world_text: Option<u64>,
+}
+
+/// `gamenav check`: a world file validated.
+#[derive(Args, Debug)]
+struct CheckArgs {
+    /// World file (RON).
+    world: PathBuf,
+    /// Set a numeric world-file field first (as `run --set`). Repeatable.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<world::set::Setting>,
 }
 
 /// The (field, value) pairs of `--set` options that give one value each.
@@ -322,379 +327,374 @@ fn default_recording(world: &Path) -> PathBuf {
     Path::new("recordings").join(format!("{stem}.rrd"))
 }
 
+/// Runs the subcommand.
 fn execute(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Check { world, set } => {
+        Command::Run(args) => run(args),
+        Command::Eval(args) => eval(args),
+        Command::Merge(args) => merge(args),
+        Command::Bench(args) => bench(args),
+        Command::Check(args) => check(args),
+    }
+}
+
+/// `gamenav run`: simulates one world (or re-runs the run a recording describes), records
+/// it and prints its summary; a run that ends early exits with its code (3 under --strict).
+fn run(args: RunArgs) -> anyhow::Result<()> {
+    let RunArgs {
+        world,
+        out,
+        seed,
+        set,
+        steps,
+        no_record,
+        gap_every,
+        instance,
+        method,
+        noise,
+        csv,
+        strict,
+        force,
+        reproduce,
+        internals,
+        no_internals,
+        sink,
+        realtime,
+    } = args;
+    let out = out.or(sink.save());
+    let live = sink.live().map_err(BadArgument)?;
+    // The run: from the world file and the flags, or as a recording describes it.
+    let (spec, mut w, reproduced_from) = match &reproduce {
+        Some(rrd) => {
+            let spec =
+                gamenav::record::read_run_spec(rrd).map_err(|e| BadArgument(format!("{e:#}")))?;
+            let w =
+                world::parse_with_seed(&spec.world_text, Path::new(&spec.world_file), spec.seed)?;
+            (spec, w, Some(rrd.clone()))
+        }
+        None => {
             let text = world::read_text(&world)?;
             let text = if set.is_empty() {
                 text
             } else {
                 world::set::apply_to_text(&text, &world, &single_values(&set)?)?
             };
-            let w = world::parse(&text, &world)?;
-            println!("{}: ok", world.display());
-            println!("{}", w.describe());
-            for warning in w.warnings() {
-                eprintln!("warning: {}: {warning}", world.display());
-            }
-            Ok(())
-        }
-        Command::Eval {
-            worlds,
-            methods,
-            noise,
-            paper,
-            runs,
-            out,
-            jobs,
-            shard,
-            record_failures,
-            resume,
-            set,
-            gap_every,
-        } => {
-            let worlds = if worlds.is_empty() {
-                eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
-            } else {
-                worlds
-            };
-            let configs = if paper {
-                eval::paper_configs()
-                    .into_iter()
-                    .filter(|c| c.builtin() != Some(Method::Orca))
-                    .collect()
-            } else if methods.is_empty() && noise.is_empty() {
-                eval::paper_configs()
-            } else {
-                let methods = if methods.is_empty() {
-                    Method::ALL.to_vec()
-                } else {
-                    methods
-                };
-                let noise = if noise.is_empty() { vec![0.0] } else { noise };
-                methods
-                    .iter()
-                    .flat_map(|&method| {
-                        noise
-                            .iter()
-                            .map(move |&noise| Config::method(method, noise))
-                    })
-                    .collect()
-            };
-            let jobs = jobs
-                .map(|j| j as usize)
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            // SIGINT or SIGTERM (Slurm's, at a time limit) stops the evaluation: the runs in
-            // flight are abandoned and the files describe the finished ones. A second one
-            // ends the process at once (the journal keeps every finished run).
-            let stop = StopToken::new();
-            let on_signal = stop.clone();
-            let _ = ctrlc::set_handler(move || {
-                if on_signal.is_stopped() {
-                    eprintln!("eval: stopped at once; resume with --resume");
-                    std::process::exit(130);
-                }
-                on_signal.stop();
-                eprintln!(
-                    "eval: stopping: writing the finished runs (a second Ctrl-C quits at once)"
-                );
-            });
-            let opts = eval::Options {
-                plan: Plan {
-                    worlds,
-                    settings: set,
-                    configs,
-                    runs,
-                    gap_every,
-                    metrics: Vec::new(),
-                },
-                out: out.clone(),
-                jobs,
-                shard,
-                progress_bar: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-                record_failures,
-                resume,
-                stop: Some(stop),
-            };
-            let s = eval::evaluate(&opts)?;
-            if s.runs > 0 || !s.interrupted {
-                println!(
-                    "eval: {} runs, {} robot control steps in {:.1} s wall ({:.0} robot-steps/s, {:.1} runs/s, {} jobs)",
-                    s.runs,
-                    s.robot_steps,
-                    s.wall,
-                    s.robot_steps as f64 / s.wall.max(1e-9),
-                    s.runs as f64 / s.wall.max(1e-9),
-                    jobs
-                );
-            }
-            if s.interrupted {
-                println!(
-                    "eval: interrupted: {} of {} runs finished, written to {} (marked partial); run the same command with --resume to complete it",
-                    s.finished,
-                    s.total,
-                    out.display()
-                );
-                return Err(Exit(130).into());
-            }
-            if s.resumed == s.total && s.runs == 0 && resume {
-                println!(
-                    "eval: {} already holds the complete evaluation ({} runs)",
-                    out.display(),
-                    s.total
-                );
-            } else if shard.is_some() {
-                println!(
-                    "eval: shard written to {}; combine shards with `gamenav merge`",
-                    out.display()
-                );
-            } else {
-                println!(
-                    "eval: wrote {}/runs.csv, contacts.csv, curves.csv, summary.md, figures/",
-                    out.display()
-                );
-            }
-            Ok(())
-        }
-        Command::Bench {
-            robots,
-            seconds,
-            repeats,
-            method,
-            drive,
-            scratch,
-            world_text,
-        } => {
-            if let Some(n) = world_text {
-                print!("{}", gamenav::bench::swarm_world_text(n as usize));
-                return Ok(());
-            }
-            std::fs::create_dir_all(&scratch).map_err(|e| {
-                anyhow::anyhow!("cannot create directory {}: {e}", scratch.display())
-            })?;
-            let robots: Vec<usize> = robots.iter().map(|&n| n as usize).collect();
-            println!(
-                "bench: swarm world, {} simulated s per run, {repeats} alternating repeats, {} threads",
-                seconds,
-                rayon::current_num_threads()
+            let w = world::parse_with_seed(&text, &world, seed)?;
+            let method = method.unwrap_or(w.method);
+            let spec = gamenav::record::RunSpec::new(
+                &world,
+                &text,
+                seed,
+                instance,
+                method.name(),
+                noise,
+                steps,
             );
-            let rows = gamenav::bench::run(
-                &robots,
-                &method,
-                &drive,
-                seconds,
-                repeats as usize,
-                &scratch,
-                &mut |line| eprintln!("bench: {line}"),
-            )?;
-            print!("{}", gamenav::bench::table(&rows));
-            Ok(())
+            let spec = gamenav::record::RunSpec {
+                nash_gap_every: gap_every,
+                ..spec
+            };
+            (spec, w, None)
         }
-        Command::Merge { dirs, out } => {
-            eval::merge(&dirs, &out)?;
-            println!(
-                "merge: wrote {}/runs.csv, contacts.csv, curves.csv, summary.md, figures/",
-                out.display()
-            );
-            Ok(())
-        }
-        Command::Run {
-            world,
-            out,
-            seed,
-            set,
-            steps,
-            no_record,
-            gap_every,
-            instance,
-            method,
-            noise,
-            csv,
-            strict,
-            force,
-            reproduce,
-            internals,
-            no_internals,
-            connect,
-            spawn,
-            stdout,
-            save,
-            realtime,
-        } => {
-            let out = out.or(save);
-            if stdout && std::io::IsTerminal::is_terminal(&std::io::stdout()) {
-                return Err(BadArgument(
-                    "--stdout writes the recording's bytes to the standard output: pipe it into a Viewer, e.g. `gamenav run --stdout | rerun -`".into(),
-                )
-                .into());
-            }
-            if let Some(url) = &connect {
-                gamenav::record::live::parse_url(url).map_err(BadArgument)?;
-            }
-            let live = match (connect, spawn, stdout) {
-                (Some(url), _, _) => Some(gamenav::record::live::Live::Connect(url)),
-                (None, true, _) => Some(gamenav::record::live::Live::Spawn),
-                (None, false, true) => Some(gamenav::record::live::Live::Stdout),
-                (None, false, false) => None,
-            };
-            // The run: from the world file and the flags, or as a recording describes it.
-            let (spec, mut w, reproduced_from) = match &reproduce {
-                Some(rrd) => {
-                    let spec = gamenav::record::read_run_spec(rrd)
-                        .map_err(|e| BadArgument(format!("{e:#}")))?;
-                    let w = world::parse_with_seed(
-                        &spec.world_text,
-                        Path::new(&spec.world_file),
-                        spec.seed,
-                    )?;
-                    (spec, w, Some(rrd.clone()))
-                }
-                None => {
-                    let text = world::read_text(&world)?;
-                    let text = if set.is_empty() {
-                        text
-                    } else {
-                        world::set::apply_to_text(&text, &world, &single_values(&set)?)?
-                    };
-                    let w = world::parse_with_seed(&text, &world, seed)?;
-                    let method = method.unwrap_or(w.method);
-                    let spec = gamenav::record::RunSpec::new(
-                        &world,
-                        &text,
-                        seed,
-                        instance,
-                        method.name(),
-                        noise,
-                        steps,
-                    );
-                    let spec = gamenav::record::RunSpec {
-                        nash_gap_every: gap_every,
-                        ..spec
-                    };
-                    (spec, w, None)
-                }
-            };
-            if let Some(k) = spec.instance {
-                w = w.instance(k).map_err(BadArgument)?;
-            }
-            let method = Method::parse(&spec.method).ok_or_else(|| {
-                BadArgument(format!("unknown method {:?} in the recording", spec.method))
-            })?;
-            let (noise, steps) = (spec.noise, spec.steps);
-            if csv.is_some() && spec.instance.is_none() {
-                return Err(BadArgument(
-                    "--csv needs --instance: runs.csv rows describe instances".into(),
-                )
-                .into());
-            }
-            let recording = if no_record {
-                None
-            } else {
-                let path = out.unwrap_or_else(|| match &reproduced_from {
-                    Some(rrd) => rrd.with_extension("reproduced.rrd"),
-                    None => default_recording(&world),
-                });
-                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                    std::fs::create_dir_all(dir).map_err(|e| {
-                        anyhow::anyhow!("cannot create directory {}: {e}", dir.display())
-                    })?;
-                }
-                if !force && path.exists() && !is_recording(&path) {
-                    return Err(BadArgument(format!(
-                        "{} exists and is not a Rerun recording; refusing to overwrite it (pass --force to overwrite)",
-                        path.display()
-                    ))
-                    .into());
-                }
-                if reproduced_from.as_deref() == Some(path.as_path()) {
-                    return Err(BadArgument(format!(
-                        "--out {} is the recording being reproduced; write elsewhere",
-                        path.display()
-                    ))
-                    .into());
-                }
-                Some(path)
-            };
-            let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
-            options.internals = (options.internals || internals) && !no_internals;
-            options.live = live;
-            let spec_gap_every = spec.nash_gap_every;
-            options.spec = Some(spec);
-            let mut recorder = match &recording {
-                Some(path) => Some(gamenav::record::Recorder::create(path, &w, &options)?),
-                None if options.live.is_some() => {
-                    Some(gamenav::record::Recorder::live_only(&w, &options)?)
-                }
-                None => None,
-            };
-            let mut pace = realtime.map(gamenav::sim::RealTime::new);
-            let stop = StopToken::new();
-            let on_signal = stop.clone();
-            let _ = ctrlc::set_handler(move || on_signal.stop());
-            let mut summary = Summary::default();
-            // The runs.csv row is built only when asked for.
-            let mut row = csv.is_some().then(eval::RowObserver::new);
-            let mut strict_check = StrictContacts;
-            let mut controller = method.controller(&w);
-            controller.diagnose_every(spec_gap_every);
-            let mut run = Simulation::builder(w)
-                .controller(controller)
-                .noise(noise)
-                .stop_token(stop)
-                .observer(&mut summary);
-            if let Some(r) = recorder.as_mut() {
-                run = run.observer(r);
-            }
-            if let Some(r) = row.as_mut() {
-                run = run.observer(r);
-            }
-            if strict {
-                run = run.observer(&mut strict_check);
-            }
-            if let Some(p) = pace.as_mut() {
-                run = run.observer(p);
-            }
-            if let Some(n) = steps {
-                run = run.steps(n);
-            }
-            let outcome = run.run()?.ok()?;
-            // With the recording streamed to stdout, the summary goes to stderr.
-            let say = |line: &str| {
-                if stdout {
-                    eprintln!("{line}");
-                } else {
-                    println!("{line}");
-                }
-            };
-            say(&summary.to_string());
-            if let (Some(path), Some(row)) = (csv, row) {
-                let record = row.record();
-                let text = format!("{}\n{}\n", record.header(), record.to_csv());
-                std::fs::write(&path, text)
-                    .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
-            }
-            if let Some(path) = recording {
-                let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-                say(&format!(
-                    "recording        {} ({:.1} kB); open it with: rerun {}",
-                    path.display(),
-                    size as f64 / 1e3,
-                    path.display()
-                ));
-            }
-            if outcome.end.is_early() {
-                eprintln!(
-                    "gamenav: {}",
-                    summary
-                        .stopped
-                        .as_ref()
-                        .map_or_else(|| outcome.end.to_string(), |s| s.0.clone())
-                );
-                return Err(Exit(outcome.end.exit_code()).into());
-            }
-            Ok(())
-        }
+    };
+    if let Some(k) = spec.instance {
+        w = w.instance(k).map_err(BadArgument)?;
     }
+    let method = Method::parse(&spec.method)
+        .ok_or_else(|| BadArgument(format!("unknown method {:?} in the recording", spec.method)))?;
+    let (noise, steps) = (spec.noise, spec.steps);
+    if csv.is_some() && spec.instance.is_none() {
+        return Err(
+            BadArgument("--csv needs --instance: runs.csv rows describe instances".into()).into(),
+        );
+    }
+    let recording = if no_record {
+        None
+    } else {
+        let path = out.unwrap_or_else(|| match &reproduced_from {
+            Some(rrd) => rrd.with_extension("reproduced.rrd"),
+            None => default_recording(&world),
+        });
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| anyhow::anyhow!("cannot create directory {}: {e}", dir.display()))?;
+        }
+        if !force && path.exists() && !is_recording(&path) {
+            return Err(BadArgument(format!(
+                "{} exists and is not a Rerun recording; refusing to overwrite it (pass --force to overwrite)",
+                path.display()
+            ))
+            .into());
+        }
+        if reproduced_from.as_deref() == Some(path.as_path()) {
+            return Err(BadArgument(format!(
+                "--out {} is the recording being reproduced; write elsewhere",
+                path.display()
+            ))
+            .into());
+        }
+        Some(path)
+    };
+    let mut options = gamenav::record::RecordOptions::for_team(w.robot_count());
+    options.internals = (options.internals || internals) && !no_internals;
+    options.live = live;
+    let spec_gap_every = spec.nash_gap_every;
+    options.spec = Some(spec);
+    let mut recorder = match &recording {
+        Some(path) => Some(gamenav::record::Recorder::create(path, &w, &options)?),
+        None if options.live.is_some() => Some(gamenav::record::Recorder::live_only(&w, &options)?),
+        None => None,
+    };
+    let mut pace = realtime.map(gamenav::sim::RealTime::new);
+    let stop = StopToken::new();
+    let on_signal = stop.clone();
+    let _ = ctrlc::set_handler(move || on_signal.stop());
+    let mut summary = Summary::default();
+    // The runs.csv row is built only when asked for.
+    let mut row = csv.is_some().then(eval::RowObserver::new);
+    let mut strict_check = StrictContacts;
+    let mut controller = method.controller(&w);
+    controller.diagnose_every(spec_gap_every);
+    let mut run = Simulation::builder(w)
+        .controller(controller)
+        .noise(noise)
+        .stop_token(stop)
+        .observer(&mut summary);
+    if let Some(r) = recorder.as_mut() {
+        run = run.observer(r);
+    }
+    if let Some(r) = row.as_mut() {
+        run = run.observer(r);
+    }
+    if strict {
+        run = run.observer(&mut strict_check);
+    }
+    if let Some(p) = pace.as_mut() {
+        run = run.observer(p);
+    }
+    if let Some(n) = steps {
+        run = run.steps(n);
+    }
+    let outcome = run.run()?.ok()?;
+    // With the recording streamed to stdout, the summary goes to stderr.
+    let say = |line: &str| {
+        if sink.stdout() {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
+    say(&summary.to_string());
+    if let (Some(path), Some(row)) = (csv, row) {
+        let record = row.record();
+        let text = format!("{}\n{}\n", record.header(), record.to_csv());
+        std::fs::write(&path, text)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    }
+    if let Some(path) = recording {
+        let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        say(&format!(
+            "recording        {} ({:.1} kB); open it with: rerun {}",
+            path.display(),
+            size as f64 / 1e3,
+            path.display()
+        ));
+    }
+    if outcome.end.is_early() {
+        eprintln!(
+            "gamenav: {}",
+            summary
+                .stopped
+                .as_ref()
+                .map_or_else(|| outcome.end.to_string(), |s| s.0.clone())
+        );
+        return Err(Exit(outcome.end.exit_code()).into());
+    }
+    Ok(())
+}
+
+/// `gamenav eval`: runs the evaluation and says what it wrote (exit code 130 when
+/// interrupted).
+fn eval(args: EvalArgs) -> anyhow::Result<()> {
+    let EvalArgs {
+        worlds,
+        methods,
+        noise,
+        paper,
+        runs,
+        out,
+        jobs,
+        shard,
+        record_failures,
+        resume,
+        set,
+        gap_every,
+    } = args;
+    let worlds = if worlds.is_empty() {
+        eval::PAPER_WORLDS.iter().map(PathBuf::from).collect()
+    } else {
+        worlds
+    };
+    let configs = if paper {
+        eval::paper_configs()
+            .into_iter()
+            .filter(|c| c.builtin() != Some(Method::Orca))
+            .collect()
+    } else if methods.is_empty() && noise.is_empty() {
+        eval::paper_configs()
+    } else {
+        let methods = if methods.is_empty() {
+            Method::ALL.to_vec()
+        } else {
+            methods
+        };
+        let noise = if noise.is_empty() { vec![0.0] } else { noise };
+        methods
+            .iter()
+            .flat_map(|&method| {
+                noise
+                    .iter()
+                    .map(move |&noise| Config::method(method, noise))
+            })
+            .collect()
+    };
+    let jobs = jobs
+        .map(|j| j as usize)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // SIGINT or SIGTERM (Slurm's, at a time limit) stops the evaluation: the runs in
+    // flight are abandoned and the files describe the finished ones. A second one
+    // ends the process at once (the journal keeps every finished run).
+    let stop = StopToken::new();
+    let on_signal = stop.clone();
+    let _ = ctrlc::set_handler(move || {
+        if on_signal.is_stopped() {
+            eprintln!("eval: stopped at once; resume with --resume");
+            std::process::exit(130);
+        }
+        on_signal.stop();
+        eprintln!("eval: stopping: writing the finished runs (a second Ctrl-C quits at once)");
+    });
+    let opts = eval::Options {
+        plan: Plan {
+            worlds,
+            settings: set,
+            configs,
+            runs,
+            gap_every,
+            metrics: Vec::new(),
+        },
+        out: out.clone(),
+        jobs,
+        shard,
+        progress_bar: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        record_failures,
+        resume,
+        stop: Some(stop),
+    };
+    let s = eval::evaluate(&opts)?;
+    if s.runs > 0 || !s.interrupted {
+        println!(
+            "eval: {} runs, {} robot control steps in {:.1} s wall ({:.0} robot-steps/s, {:.1} runs/s, {} jobs)",
+            s.runs,
+            s.robot_steps,
+            s.wall,
+            s.robot_steps as f64 / s.wall.max(1e-9),
+            s.runs as f64 / s.wall.max(1e-9),
+            jobs
+        );
+    }
+    if s.interrupted {
+        println!(
+            "eval: interrupted: {} of {} runs finished, written to {} (marked partial); run the same command with --resume to complete it",
+            s.finished,
+            s.total,
+            out.display()
+        );
+        return Err(Exit(130).into());
+    }
+    if s.resumed == s.total && s.runs == 0 && resume {
+        println!(
+            "eval: {} already holds the complete evaluation ({} runs)",
+            out.display(),
+            s.total
+        );
+    } else if shard.is_some() {
+        println!(
+            "eval: shard written to {}; combine shards with `gamenav merge`",
+            out.display()
+        );
+    } else {
+        println!(
+            "eval: wrote {}/runs.csv, contacts.csv, curves.csv, summary.md, figures/",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// `gamenav merge`: combines shard directories.
+fn merge(args: MergeArgs) -> anyhow::Result<()> {
+    let MergeArgs { dirs, out } = args;
+    eval::merge(&dirs, &out)?;
+    println!(
+        "merge: wrote {}/runs.csv, contacts.csv, curves.csv, summary.md, figures/",
+        out.display()
+    );
+    Ok(())
+}
+
+/// `gamenav bench`: measures the swarm, or prints its world.
+fn bench(args: BenchArgs) -> anyhow::Result<()> {
+    let BenchArgs {
+        robots,
+        seconds,
+        repeats,
+        method,
+        drive,
+        scratch,
+        world_text,
+    } = args;
+    if let Some(n) = world_text {
+        print!("{}", gamenav::bench::swarm_world_text(n as usize));
+        return Ok(());
+    }
+    std::fs::create_dir_all(&scratch)
+        .map_err(|e| anyhow::anyhow!("cannot create directory {}: {e}", scratch.display()))?;
+    let robots: Vec<usize> = robots.iter().map(|&n| n as usize).collect();
+    println!(
+        "bench: swarm world, {} simulated s per run, {repeats} alternating repeats, {} threads",
+        seconds,
+        rayon::current_num_threads()
+    );
+    let rows = gamenav::bench::run(
+        &robots,
+        &method,
+        &drive,
+        seconds,
+        repeats as usize,
+        &scratch,
+        &mut |line| eprintln!("bench: {line}"),
+    )?;
+    print!("{}", gamenav::bench::table(&rows));
+    Ok(())
+}
+
+/// `gamenav check`: loads and validates a world file, and prints what it holds.
+fn check(args: CheckArgs) -> anyhow::Result<()> {
+    let CheckArgs { world, set } = args;
+    let text = world::read_text(&world)?;
+    let text = if set.is_empty() {
+        text
+    } else {
+        world::set::apply_to_text(&text, &world, &single_values(&set)?)?
+    };
+    let w = world::parse(&text, &world)?;
+    println!("{}: ok", world.display());
+    println!("{}", w.describe());
+    for warning in w.warnings() {
+        eprintln!("warning: {}: {warning}", world.display());
+    }
+    Ok(())
 }
 
 /// Ends the process with this exit code after everything was written.

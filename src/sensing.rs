@@ -14,7 +14,7 @@ use crate::geom::{Shape, Vec2, pv};
 /// The cells are a dense array over the team's bounding box when that box holds at most a
 /// few cells per robot (the usual case), and a hash map of the occupied cells otherwise (a
 /// team spread thinly over a large area).
-pub struct Grid {
+pub(crate) struct Grid {
     cell: f64,
     /// Robot indices sorted by cell (then index).
     order: Vec<u32>,
@@ -40,7 +40,7 @@ enum Cells {
 /// A multiply-xorshift hasher for cell keys (the default SipHash costs more than the
 /// lookups it serves; the keys are not attacker-controlled).
 #[derive(Default, Clone, Copy)]
-pub struct FastHash;
+pub(crate) struct FastHash;
 
 impl std::hash::BuildHasher for FastHash {
     type Hasher = FastHasher;
@@ -50,7 +50,7 @@ impl std::hash::BuildHasher for FastHash {
 }
 
 /// See [`FastHash`].
-pub struct FastHasher(u64);
+pub(crate) struct FastHasher(u64);
 
 impl std::hash::Hasher for FastHasher {
     fn finish(&self) -> u64 {
@@ -207,7 +207,7 @@ pub struct Neighbours {
 /// A way to run independent chunks of work: one after another, or shared between threads;
 /// the results in chunk order. The simulation's schedules implement it; [`InOrder`] runs
 /// everything on the calling thread.
-pub trait Split {
+pub(crate) trait Split {
     /// `rows` over chunks covering `0..n` in order, their results in the same order.
     fn rows(
         &mut self,
@@ -217,7 +217,7 @@ pub trait Split {
 }
 
 /// [`Split`] on the calling thread, in one chunk.
-pub struct InOrder;
+pub(crate) struct InOrder;
 
 impl Split for InOrder {
     fn rows(
@@ -230,19 +230,19 @@ impl Split for InOrder {
 }
 
 /// The neighbour lists of a run of consecutive robots (a part of [`Neighbours`]).
-pub struct NeighbourRows {
+pub(crate) struct NeighbourRows {
     list: Vec<u32>,
     lengths: Vec<usize>,
 }
 
 impl Neighbours {
-    /// The neighbours of every robot within `range`, through a [`Grid`], on this thread.
+    /// The neighbours of every robot within `range`, through a uniform grid of sensing-distance cells, on this thread.
     pub fn new(positions: &[Vec2], range: f64) -> Self {
         Self::build(positions, range, &mut InOrder)
     }
 
     /// [`Neighbours::new`], the robots' rows computed in the chunks `split` runs.
-    pub fn build(positions: &[Vec2], range: f64, split: &mut impl Split) -> Self {
+    pub(crate) fn build(positions: &[Vec2], range: f64, split: &mut impl Split) -> Self {
         let grid = Grid::new(positions, range);
         let n = positions.len();
         let rows = |range_of_robots: std::ops::Range<usize>| {
@@ -316,6 +316,7 @@ pub fn observe(
 
 /// [`observe`] into `obs`, reusing its allocations (a step senses once per robot), with the
 /// obstacles looked up in `index` (when given) instead of all checked: the same observation.
+#[doc(hidden)]
 #[allow(clippy::too_many_arguments)]
 pub fn observe_into(
     positions: &[Vec2],
@@ -392,8 +393,10 @@ pub fn add_noise(obs: &mut Observation, noise: f64, rng: &mut impl rand::Rng) {
 /// Number of obstacles from which sensing looks them up in an [`ObstacleIndex`] rather than
 /// checking each: from about there, an index is the cheaper (`benches/sensing.rs` measures
 /// both; the figures are in PERFORMANCE.md).
+#[doc(hidden)]
 pub const OBSTACLE_INDEX_FROM: usize = 8;
 
+#[doc(hidden)]
 /// The fixed obstacles by place, built once per run: what a robot at a point may sense, in
 /// index order. Two structures, chosen by the obstacles' size (`benches/sensing.rs` measures
 /// both on the same obstacles; the figures are in PERFORMANCE.md):
@@ -404,7 +407,10 @@ pub const OBSTACLE_INDEX_FROM: usize = 8;
 /// - parry's bounding-volume hierarchy over the obstacles' bounding boxes otherwise: a
 ///   long or large shape (a wall, a map block) enters only the boxes it overlaps where the
 ///   grid would list it in every cell of its grown bounding disk.
-pub enum ObstacleIndex {
+pub struct ObstacleIndex(Index);
+
+/// [`ObstacleIndex`]'s two structures.
+enum Index {
     Grid {
         cell: f64,
         cells: std::collections::HashMap<(i64, i64), Vec<u32>, FastHash>,
@@ -444,7 +450,7 @@ impl ObstacleIndex {
                 }
             }
         }
-        Self::Grid { cell, cells }
+        Self(Index::Grid { cell, cells })
     }
 
     /// Parry's BVH over `obstacles`, whatever their size.
@@ -457,27 +463,32 @@ impl ObstacleIndex {
                 Aabb::new(pv(lo), pv(hi))
             })
             .collect();
-        Self::Tree {
+        Self(Index::Tree {
             bvh: parry2d_f64::partitioning::Bvh::from_leaves(
                 parry2d_f64::partitioning::BvhBuildStrategy::Binned,
                 &boxes,
             ),
             sensing_distance,
-        }
+        })
+    }
+
+    /// Whether this is the grid (else the BVH).
+    pub fn is_grid(&self) -> bool {
+        matches!(self.0, Index::Grid { .. })
     }
 
     /// Calls `f` with every obstacle a robot at `p` may sense, in index order (the grid:
     /// those listed in p's cell; the BVH: those whose bounding box lies within the sensing
     /// distance of `p` on both axes).
     pub fn for_each_candidate(&self, p: Vec2, mut f: impl FnMut(u32)) {
-        match self {
-            Self::Grid { cell, cells } => {
+        match &self.0 {
+            Index::Grid { cell, cells } => {
                 let key = ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
                 if let Some(v) = cells.get(&key) {
                     v.iter().for_each(|&k| f(k));
                 }
             }
-            Self::Tree {
+            Index::Tree {
                 bvh,
                 sensing_distance,
             } => {
@@ -605,20 +616,14 @@ mod tests {
                 radius: 0.2,
             })
             .collect();
-        assert!(matches!(
-            ObstacleIndex::new(&disks, 2.0),
-            ObstacleIndex::Grid { .. }
-        ));
+        assert!(ObstacleIndex::new(&disks, 2.0).is_grid());
         let mut with_wall = disks.clone();
         with_wall.push(Shape::Wall {
             a: v2(0.0, 1.0),
             b: v2(5.0, 1.0),
             half_thickness: 0.05,
         });
-        assert!(matches!(
-            ObstacleIndex::new(&with_wall, 2.0),
-            ObstacleIndex::Tree { .. }
-        ));
+        assert!(!ObstacleIndex::new(&with_wall, 2.0).is_grid());
     }
 
     #[test]

@@ -42,7 +42,9 @@ fn recording_is_valid_and_holds_the_simulated_positions() {
     // so calling the recorder) behind the loop.
     let field = gamenav::world::load(&root().join("worlds/obstacle_field.ron")).unwrap();
     let swarm = gamenav::bench::swarm_world(64).unwrap();
-    assert!(swarm.robot_count() >= gamenav::sim::schedule::HELPER_FROM);
+    // 50: the team size from which the step takes its helper thread (the schedule's
+    // HELPER_FROM, kept inside the crate).
+    assert!(swarm.robot_count() >= 50);
     for world in [field, swarm] {
         check_recording(&tools, world);
     }

@@ -302,7 +302,9 @@ World(
 )
 "#;
     let w = gamenav::world::parse(text, Path::new("team520.ron")).unwrap();
-    assert!(w.robot_count() >= gamenav::sim::schedule::PHYSICS_BESIDE_FROM);
+    // 400: the team size from which the physics runs beside the games (the schedule's
+    // PHYSICS_BESIDE_FROM, kept inside the crate).
+    assert!(w.robot_count() >= 400);
     for (method, noise) in [(Method::Game, 0.1), (Method::Random, 0.0)] {
         let serial = schedule_hash(&w, method, noise, Schedule::Serial);
         assert_eq!(serial, schedule_hash(&w, method, noise, Schedule::Auto));

@@ -566,7 +566,7 @@ fn a_user_metric_reaches_every_observer_the_summary_and_the_runs_row() {
             0.0
         }
     }
-    for bad in ["cohesion", "final_cohesion", "a,b", "", "two words"] {
+    for bad in ["cohesion", "connectivity", "a,b", "", "two words"] {
         let e = Simulation::builder(w.clone())
             .metric(Box::new(Named(bad)))
             .build()
@@ -644,4 +644,43 @@ fn an_evaluation_writes_a_user_metric_s_columns_and_resumes_them() {
         .expect("another plan is refused");
     assert!(format!("{e:#}").contains("plan differs"), "{e:#}");
     let _ = Path::new(&out);
+}
+
+#[test]
+fn a_custom_controller_called_otherwise_than_its_configuration_is_refused_before_any_run() {
+    use gamenav::eval::{self, Config, Plan};
+    let dir = tempfile::tempdir().unwrap();
+    // NanAt calls itself "nan-at"; its configuration says "mine".
+    let plan = Plan::new(
+        vec![common::small_world(dir.path())],
+        vec![
+            Config::method(Method::Orca, 0.0),
+            Config::custom("mine", 0.0, |_| Box::new(NanAt(u64::MAX))).unwrap(),
+        ],
+        2,
+    );
+    let out = dir.path().join("eval");
+    let e = eval::evaluate(&eval::Options::new(plan, &out))
+        .err()
+        .expect("two names for one controller are refused");
+    let text = format!("{e:#}");
+    assert!(
+        text.contains("\"mine\"") && text.contains("\"nan-at\""),
+        "{text}"
+    );
+    // Refused before any run: nothing written.
+    assert!(!out.exists(), "{} was created", out.display());
+    // Called as its configuration says, the same controller runs.
+    let plan = Plan::new(
+        vec![common::small_world(dir.path())],
+        vec![Config::custom("nan-at", 0.0, |_| Box::new(NanAt(u64::MAX))).unwrap()],
+        2,
+    );
+    eval::evaluate(&eval::Options::new(plan, &out)).unwrap();
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert_eq!(
+        csv.lines().filter(|l| l.contains(",nan-at,")).count(),
+        2,
+        "{csv}"
+    );
 }

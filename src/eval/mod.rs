@@ -9,6 +9,7 @@ mod curves;
 mod figures;
 mod journal;
 mod merge;
+mod one;
 mod outputs;
 mod plan;
 mod rows;
@@ -17,15 +18,13 @@ pub mod table;
 
 pub use curves::{CURVE_METRICS, Curves, Sums};
 pub use merge::merge;
+pub use one::{CONTACTS_HEADER, RowObserver, RunOutput, run_one};
 pub use plan::{
     Config, ControllerFactory, GAP_EVERY, MetricFactory, MetricSpec, PAPER_WORLDS, Plan, RunKey,
     Shard, fmt_num, paper_configs,
 };
 pub use rows::{BadInput, CURVE_SUMS_HEADER, ContactKind, ContactRow, CurveSumRow};
-pub use run::{
-    CONTACTS_HEADER, Failure, Options, RowObserver, RunOutput, Summary, evaluate, failure_reasons,
-    run_one,
-};
+pub use run::{Failure, Options, Summary, evaluate, failure_reasons};
 
 use outputs::{Partial, Results, write_outputs};
 use run::{read_texts, variant_worlds};

@@ -8,160 +8,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use super::rows::{BadInput, ContactKind, ContactRow};
+use super::rows::BadInput;
 use super::*;
-use crate::sim::{Flow, Frame, Observer, RunInfo, Simulation, StopToken};
+use crate::sim::{Simulation, StopToken};
 use crate::world::{self, World};
-
-/// Header of `contacts.csv`: one row per contact that began. `a` is a robot; `b` the other
-/// robot (kind `robot-robot`) or the obstacle's index (kind `robot-obstacle`).
-pub const CONTACTS_HEADER: &str =
-    "world,instance,method,noise,step,kind,a,b,penetration,normal_speed";
-
-/// Folds one run into its record, its per-step curve values and its `contacts.csv` rows.
-struct RunObserver {
-    row: RowObserver,
-    series: Vec<[f64; 4]>,
-    contacts: Vec<ContactRow>,
-}
-
-impl Observer for RunObserver {
-    fn on_start(&mut self, run: &RunInfo) -> anyhow::Result<()> {
-        self.row.on_start(run)
-    }
-
-    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
-        for e in &f.contacts.events {
-            let (kind, a, b) = match e.pair {
-                crate::physics::ContactPairId::Robots(i, j) => (ContactKind::RobotRobot, i, j),
-                crate::physics::ContactPairId::RobotObstacle(i, k) => {
-                    (ContactKind::RobotObstacle, i, k)
-                }
-            };
-            self.contacts.push(ContactRow {
-                world: run.world.name.clone(),
-                instance: run.world.instance.unwrap_or(0),
-                method: run.controller.to_owned(),
-                noise: run.noise,
-                step: f.step,
-                kind,
-                a: a as u64,
-                b: b as u64,
-                penetration: e.penetration,
-                normal_speed: e.normal_speed,
-            });
-        }
-        let m = &f.metrics;
-        self.series.push([
-            m.cohesion,
-            m.connectivity,
-            m.nearest_obstacle_mean,
-            m.distance_to_goal,
-        ]);
-        self.row.on_frame(run, f)
-    }
-}
-
-/// Builds a run's `runs.csv` record while it runs (`gamenav run --csv`, and every run of
-/// an evaluation).
-#[derive(Default)]
-pub struct RowObserver {
-    stats: crate::summary::RunStats,
-    id: Option<(String, u64, String, f64, u64)>,
-}
-
-impl RowObserver {
-    /// An observer for the next run.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// The record of the run observed.
-    pub fn record(&self) -> RunRecord {
-        let (world, instance, method, noise, max_steps) = self
-            .id
-            .clone()
-            .unwrap_or_else(|| (String::new(), 0, String::new(), 0.0, 0));
-        RunRecord::from_stats(&world, instance, &method, noise, &self.stats, max_steps)
-    }
-}
-
-impl Observer for RowObserver {
-    fn on_start(&mut self, run: &RunInfo) -> anyhow::Result<()> {
-        self.id = Some((
-            run.world.name.clone(),
-            run.world.instance.unwrap_or(0),
-            run.controller.to_owned(),
-            run.noise,
-            run.max_steps,
-        ));
-        Ok(())
-    }
-
-    fn on_frame(&mut self, run: &RunInfo, f: &Frame) -> anyhow::Result<Flow> {
-        self.stats.observe(run, f);
-        Ok(Flow::Continue)
-    }
-}
-
-/// What one run of an evaluation yields.
-pub struct RunOutput {
-    /// Its `runs.csv` record.
-    pub record: RunRecord,
-    /// Its curve values, one per frame.
-    pub series: Vec<[f64; 4]>,
-    /// Its `contacts.csv` rows, in the order the contacts began.
-    pub contacts: Vec<ContactRow>,
-}
-
-/// Runs one (world instance, configuration) without recording.
-pub fn run_one(world: &World, instance: u64, config: &Config) -> anyhow::Result<RunOutput> {
-    run_until(world, instance, config, super::GAP_EVERY, &[], None)?
-        .context("the run was stopped without a stop token")
-}
-
-/// [`run_one`], abandoned (`None`) at the next control step once `stop` is stopped.
-fn run_until(
-    world: &World,
-    instance: u64,
-    config: &Config,
-    gap_every: u64,
-    metrics: &[super::MetricSpec],
-    stop: Option<&StopToken>,
-) -> anyhow::Result<Option<RunOutput>> {
-    let w = world.instance(instance).map_err(anyhow::Error::msg)?;
-    let mut obs = RunObserver {
-        row: RowObserver::new(),
-        series: Vec::with_capacity(w.max_steps as usize + 1),
-        contacts: Vec::new(),
-    };
-    let mut controller = config.controller(&w)?;
-    controller.diagnose_every(gap_every);
-    let made = metrics
-        .iter()
-        .map(|m| m.make(&w))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut sim = Simulation::builder(w)
-        .controller(controller)
-        .noise(config.noise)
-        .observer(&mut obs);
-    for m in made {
-        sim = sim.metric(m);
-    }
-    if let Some(token) = stop {
-        sim = sim.stop_token(token.clone());
-    }
-    let outcome = sim.run()?;
-    if matches!(outcome.end, crate::sim::RunEnd::Interrupted) {
-        return Ok(None);
-    }
-    outcome.ok()?;
-    Ok(Some(RunOutput {
-        record: obs.row.record(),
-        series: obs.series,
-        contacts: obs.contacts,
-    }))
-}
 
 /// Options of `gamenav eval`.
 pub struct Options {
@@ -385,34 +235,10 @@ fn remove_temporaries(out: &Path) -> anyhow::Result<()> {
 /// from its journal and ends with the files an uninterrupted one writes. When `opts.stop`
 /// stops it, the files describe the finished runs, marked partial.
 pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
-    // Each world file read once: the world, its recordings' copy and the journal's hash all
-    // come from the same text.
-    let texts = read_texts(&opts.plan)?;
-    let plan = &opts.plan;
-    // Every world variant, validated here, before any run.
-    let (variant_texts, worlds) = variant_worlds(plan, &texts)?;
-    let variants = plan.variants();
-    let scenario = |key: &RunKey| key.world * variants.len() + key.variant;
-    let names: Vec<String> = (0..texts.len())
-        .map(|w| worlds[w * variants.len()].name.clone())
-        .collect();
-    let all_keys = opts.plan.keys();
-    let keys: Vec<(usize, RunKey)> = all_keys
-        .iter()
-        .copied()
-        .enumerate()
-        .filter(|(i, _)| {
-            opts.shard
-                .is_none_or(|s| (*i as u64) % s.count == s.index - 1)
-        })
-        .collect();
-    let identity = journal::Identity {
-        plan: opts.plan.describe(&names),
-        shard: opts
-            .shard
-            .map_or(String::new(), |s| format!("{}/{}", s.index, s.count)),
-        worlds: texts.iter().map(|t| journal::text_hash(t)).collect(),
-    };
+    let worlds = read_worlds(&opts.plan)?;
+    check_makers(&opts.plan, &worlds.worlds)?;
+    let (all_keys, keys) = shard_keys(opts);
+    let identity = identity(opts, &worlds);
     let Some(Start { journal, entries }) = start(&opts.out, &identity, opts.resume)? else {
         return Ok(Summary {
             runs: 0,
@@ -424,16 +250,130 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             interrupted: false,
         });
     };
+    let resumed = entries.len() as u64;
+    let results = resume(opts, &worlds, &all_keys, &keys, entries)?;
+    let ran = run_runs(opts, &worlds.worlds, &keys, resumed, results, journal)?;
+    let finished = keys
+        .iter()
+        .filter(|(i, _)| ran.results.records[*i].is_some())
+        .count() as u64;
+    let (failures, complete) = recorded_failures(opts, &worlds, &keys, &ran, finished)?;
+    write_files(
+        opts,
+        &ran.results,
+        &failures,
+        finished,
+        &keys,
+        complete,
+        ran.journal,
+    )?;
+    Ok(Summary {
+        runs: ran.runs,
+        robot_steps: ran.robot_steps,
+        wall: ran.wall,
+        finished,
+        total: keys.len() as u64,
+        resumed,
+        interrupted: !complete,
+    })
+}
+
+/// An evaluation's worlds: each world file's text, and per world variant (world-major,
+/// `[w * variants + v]`) its text and its world; and each world file's world name.
+struct Worlds {
+    texts: Vec<String>,
+    variant_texts: Vec<String>,
+    worlds: Vec<World>,
+    names: Vec<String>,
+}
+
+/// Reads the plan's world files and checks every world variant, before any run.
+fn read_worlds(plan: &Plan) -> anyhow::Result<Worlds> {
+    // Each world file read once: the world, its recordings' copy and the journal's hash all
+    // come from the same text.
+    let texts = read_texts(plan)?;
+    // Every world variant, validated here, before any run.
+    let (variant_texts, worlds) = variant_worlds(plan, &texts)?;
+    let variants = plan.variants();
+    let names: Vec<String> = (0..texts.len())
+        .map(|w| worlds[w * variants.len()].name.clone())
+        .collect();
+    Ok(Worlds {
+        texts,
+        variant_texts,
+        worlds,
+        names,
+    })
+}
+
+/// Makes each user controller and metric once for the first world, before any run: a
+/// controller or metric called otherwise than its configuration (one name, the one in
+/// `runs.csv`) is refused here rather than in every run.
+fn check_makers(plan: &Plan, worlds: &[World]) -> anyhow::Result<()> {
+    let Some(world) = worlds.first() else {
+        return Ok(());
+    };
+    for c in plan.configs.iter().filter(|c| c.builtin().is_none()) {
+        c.controller(world)?;
+    }
+    for m in &plan.metrics {
+        m.make(world)?;
+    }
+    Ok(())
+}
+
+/// Every run of the plan, and those of `opts.shard` (all of them unsharded), each with its
+/// index among all.
+fn shard_keys(opts: &Options) -> (Vec<RunKey>, Vec<(usize, RunKey)>) {
+    let all_keys = opts.plan.keys();
+    let keys: Vec<(usize, RunKey)> = all_keys
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|(i, _)| {
+            opts.shard
+                .is_none_or(|s| (*i as u64) % s.count == s.index - 1)
+        })
+        .collect();
+    (all_keys, keys)
+}
+
+/// What the journal identifies the evaluation by: its plan, its shard and its world files.
+fn identity(opts: &Options, worlds: &Worlds) -> journal::Identity {
+    journal::Identity {
+        plan: opts.plan.describe(&worlds.names),
+        shard: opts
+            .shard
+            .map_or(String::new(), |s| format!("{}/{}", s.index, s.count)),
+        worlds: worlds.texts.iter().map(|t| journal::text_hash(t)).collect(),
+    }
+}
+
+/// The results of the runs the journal holds (`entries`), each checked against the plan
+/// and the shard (`all_keys`, `keys`).
+fn resume(
+    opts: &Options,
+    worlds: &Worlds,
+    all_keys: &[RunKey],
+    keys: &[(usize, RunKey)],
+    entries: Vec<journal::Entry>,
+) -> anyhow::Result<Results> {
+    let plan = &opts.plan;
+    let Worlds {
+        texts,
+        worlds,
+        names,
+        ..
+    } = worlds;
     let mut results = Results::new(
         opts.plan.clone(),
         names.clone(),
         worlds.iter().map(|w| w.max_steps).collect(),
         worlds.iter().map(|w| w.game.ideal_distance).collect(),
     );
-    results.file_variant = super::outputs::file_variants(plan, &texts);
+    results.file_variant = super::outputs::file_variants(plan, texts);
     // The runs the journal holds, each checked against the plan.
     let in_shard: std::collections::HashSet<usize> = keys.iter().map(|(i, _)| *i).collect();
-    let resumed = entries.len() as u64;
     for e in entries {
         let key = all_keys
             .get(e.index)
@@ -458,6 +398,33 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
         }
         results.add(all_keys[e.index], e.index, e.output);
     }
+    Ok(results)
+}
+
+/// The runs of an evaluation in flight: its results and journal, the thread pool that ran
+/// them, and what this call ran.
+struct Ran {
+    results: Results,
+    journal: journal::Journal,
+    pool: rayon::ThreadPool,
+    runs: u64,
+    robot_steps: u64,
+    wall: f64,
+}
+
+/// Runs the runs of `keys` that `results` lacks, in parallel on `opts.jobs` threads, each
+/// appended to the journal as it finishes, until the end, a stop or the first error.
+fn run_runs(
+    opts: &Options,
+    worlds: &[World],
+    keys: &[(usize, RunKey)],
+    resumed: u64,
+    results: Results,
+    journal: journal::Journal,
+) -> anyhow::Result<Ran> {
+    let plan = &opts.plan;
+    let variants = plan.variants();
+    let scenario = |key: &RunKey| key.world * variants.len() + key.variant;
     let to_run: Vec<(usize, RunKey)> = keys
         .iter()
         .copied()
@@ -492,7 +459,7 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
             }
             let world = &worlds[scenario(key)];
             let config = &opts.plan.configs[key.config];
-            let outcome = run_until(
+            let outcome = super::one::run_until(
                 world,
                 key.instance,
                 config,
@@ -535,19 +502,35 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
     }
     let wall = start.elapsed().as_secs_f64();
     let results = results.into_inner().expect("results lock");
-    let finished = keys
-        .iter()
-        .filter(|(i, _)| results.records[*i].is_some())
-        .count() as u64;
+    Ok(Ran {
+        results,
+        journal,
+        pool,
+        runs: ran.into_inner(),
+        robot_steps: steps.into_inner(),
+        wall,
+    })
+}
+
+/// The failed runs' recordings (`opts.record_failures`, once every run is `finished`), and
+/// whether the evaluation is complete (not when a stop cut the recordings short).
+fn recorded_failures(
+    opts: &Options,
+    worlds: &Worlds,
+    keys: &[(usize, RunKey)],
+    ran: &Ran,
+    finished: u64,
+) -> anyhow::Result<(Vec<Failure>, bool)> {
+    let (results, pool) = (&ran.results, &ran.pool);
     let mut complete = finished == keys.len() as u64;
     let failures = if opts.record_failures && complete {
         match record_failures(
             opts,
-            &worlds,
-            &variant_texts,
-            &keys,
+            &worlds.worlds,
+            &worlds.variant_texts,
+            keys,
             &results.records,
-            &pool,
+            pool,
         )? {
             Some(f) => f,
             None => {
@@ -558,26 +541,32 @@ pub fn evaluate(opts: &Options) -> anyhow::Result<Summary> {
     } else {
         Vec::new()
     };
+    Ok((failures, complete))
+}
+
+/// Writes the evaluation's files into `opts.out` (marked partial unless `complete`), and
+/// removes the journal of a complete one.
+fn write_files(
+    opts: &Options,
+    results: &Results,
+    failures: &[Failure],
+    finished: u64,
+    keys: &[(usize, RunKey)],
+    complete: bool,
+    journal: journal::Journal,
+) -> anyhow::Result<()> {
     let partial = (!complete).then_some(Partial {
         finished,
         total: keys.len() as u64,
         failures_missing: finished == keys.len() as u64,
     });
-    write_outputs(&opts.out, &results, opts.shard, &failures, partial)?;
+    write_outputs(&opts.out, results, opts.shard, failures, partial)?;
     if complete {
         drop(journal);
         let path = opts.out.join(journal::FILE);
         std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
     }
-    Ok(Summary {
-        runs: ran.into_inner(),
-        robot_steps: steps.into_inner(),
-        wall,
-        finished,
-        total: keys.len() as u64,
-        resumed,
-        interrupted: !complete,
-    })
+    Ok(())
 }
 
 /// Figures of an evaluation, for the closing print.

@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 /// How long the helper spins for the next job before it parks.
-pub const SPIN_FOR: Duration = Duration::from_millis(1);
+pub(crate) const SPIN_FOR: Duration = Duration::from_millis(1);
 
 /// How long the helper spins between yields of its core (to any other thread that wants it).
 const YIELD_EVERY: Duration = Duration::from_micros(20);

@@ -19,20 +19,24 @@
 //! The step itself is written once, in `step.rs`; `schedule.rs` holds the ways to run it on
 //! two threads, none of which may change a frame.
 
+mod builder;
 pub(crate) mod crew;
-pub mod schedule;
+mod end;
+mod schedule;
 mod step;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::controller::{Controller, Decision, Method, RobotController, TeamController};
+use crate::controller::{Controller, Decision, RobotController, TeamController};
 use crate::geom::Vec2;
 use crate::metrics::Metrics;
-use crate::physics::{ContactReport, QuarantineError};
 use crate::sensing;
 use crate::world::World;
 
+pub use crate::physics::{ContactEvent, ContactPairId, ContactReport, QuarantineError};
+pub use builder::{Builder, Metric, check_metric_name};
+pub use end::{ActionError, Outcome, RunEnd, StepError};
 pub use schedule::Schedule;
 use step::Core;
 
@@ -64,7 +68,7 @@ pub struct Frame<'a> {
     /// Iterations the sparse eigensolver took for this frame's connectivity (0 when the
     /// dense solver or the connected-components test answered, or the sensing graph was the
     /// previous frame's).
-    pub eigensolver_iterations: u32,
+    pub(crate) eigensolver_iterations: u32,
     /// Every robot's neighbours within sensing distance at this frame's positions.
     pub neighbours: &'a sensing::Neighbours,
     /// How wrong the decisions' estimates of the neighbours were, per (robot, sensed
@@ -148,97 +152,6 @@ pub trait Observer: Send {
     }
 }
 
-/// How a run ended.
-#[derive(Debug)]
-pub enum RunEnd {
-    /// At the step limit.
-    StepLimit,
-    /// At the goal (for worlds that stop there).
-    GoalReached,
-    /// By its [`StopToken`] (Ctrl-C, SIGTERM).
-    Interrupted,
-    /// An observer asked to stop (e.g. `--strict` at the first contact).
-    Stopped(Stop),
-    /// An observer failed (a recording could not be written).
-    ObserverFailed(anyhow::Error),
-    /// The controller returned a non-finite velocity target.
-    NonFiniteTarget {
-        /// The robot.
-        robot: usize,
-    },
-    /// The physics produced a non-finite state.
-    Physics(QuarantineError),
-}
-
-impl RunEnd {
-    /// Whether the run failed (its outputs are not to be trusted; a recording is removed).
-    pub fn is_failure(&self) -> bool {
-        matches!(
-            self,
-            RunEnd::ObserverFailed(_) | RunEnd::NonFiniteTarget { .. } | RunEnd::Physics(_)
-        )
-    }
-
-    /// The exit code the command line ends with: 0 at the step limit or the goal, 130 when
-    /// interrupted, an observer's own code when it stopped the run, 1 on failure.
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            RunEnd::StepLimit | RunEnd::GoalReached => 0,
-            RunEnd::Interrupted => 130,
-            RunEnd::Stopped(s) => s.exit_code,
-            _ => 1,
-        }
-    }
-
-    /// Whether the run ended early but cleanly (interrupted, or stopped by an observer).
-    pub fn is_early(&self) -> bool {
-        matches!(self, RunEnd::Interrupted | RunEnd::Stopped(_))
-    }
-}
-
-impl std::fmt::Display for RunEnd {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            RunEnd::StepLimit => f.write_str("step limit"),
-            RunEnd::GoalReached => f.write_str("goal reached"),
-            RunEnd::Interrupted => f.write_str("interrupted by a signal"),
-            RunEnd::Stopped(s) => f.write_str(&s.reason),
-            RunEnd::ObserverFailed(e) => write!(f, "{e:#}"),
-            RunEnd::NonFiniteTarget { robot } => write!(
-                f,
-                "the controller returned a non-finite velocity target for robot {robot}"
-            ),
-            RunEnd::Physics(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-/// How a run went.
-#[derive(Debug)]
-pub struct Outcome {
-    /// How it ended.
-    pub end: RunEnd,
-    /// The step of the last frame the observers saw.
-    pub steps: u64,
-    /// Wall time of the run, s.
-    pub wall_time: f64,
-}
-
-impl Outcome {
-    /// The outcome, or its failure as an error (naming the step).
-    pub fn ok(self) -> anyhow::Result<Outcome> {
-        if !self.end.is_failure() {
-            return Ok(self);
-        }
-        let step = self.steps;
-        Err(match self.end {
-            RunEnd::ObserverFailed(e) => e,
-            RunEnd::Physics(e) => anyhow::Error::new(e),
-            other => anyhow::anyhow!("step {step}: {other}"),
-        })
-    }
-}
-
 /// Ends runs from outside, cleanly: a signal handler (or any thread) calls
 /// [`StopToken::stop`], and every run given the token ends at its next control step with
 /// [`RunEnd::Interrupted`]. Each token is its own: a run without one never stops this way.
@@ -298,283 +211,6 @@ impl Watcher<'_> {
     }
 }
 
-/// A metric of the library's user (or a new one of the crate's): a named value of every
-/// frame. Added with [`Builder::metric`], it is measured after the built-in
-/// [`Metrics`] and reaches every observer in [`Frame::extra`] (and
-/// [`Frame::metric_values`]): the run summary prints it (final and mean), the recording
-/// plots it (under `metrics/user/NAME`), and `run --csv` / `eval` write it as the
-/// `NAME_final` and `NAME_mean` columns of `runs.csv` (see `examples/custom_metric.rs`).
-pub trait Metric: Send {
-    /// The value's name: letters, digits and `_`, not a built-in metric's (it names CSV
-    /// columns and an entity path).
-    fn name(&self) -> &str;
-
-    /// The value at `frame` (the frame's [`Frame::extra`] is empty here). A metric may keep
-    /// state between frames (frame 0 comes first).
-    fn measure(&mut self, run: &RunInfo, frame: &Frame) -> f64;
-}
-
-/// Whether `name` may name a user's [`Metric`].
-pub fn check_metric_name(name: &str) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'),
-        "metric name {name:?}: use letters, digits and '_' only (it names CSV columns)"
-    );
-    let mut builtin = false;
-    Metrics::default().values(&mut |n, _| builtin |= n == name);
-    anyhow::ensure!(!builtin, "metric name {name:?} is a built-in metric's");
-    Ok(())
-}
-
-/// Builds a simulation (see the module docs): [`Builder::build`] for one to step through,
-/// [`Builder::run`] to run it to its end. The defaults: the world's own method, no sensor
-/// noise, the world's step limit, no observers, no extra metrics, [`Schedule::Auto`].
-pub struct Builder<'o> {
-    world: World,
-    deciders: Option<Deciders>,
-    noise: f64,
-    steps: Option<u64>,
-    observers: Vec<Watcher<'o>>,
-    metrics: Vec<Box<dyn Metric>>,
-    schedule: Schedule,
-    stop: Option<StopToken>,
-    diagnose_every: Option<u64>,
-}
-
-impl<'o> Builder<'o> {
-    /// Runs the robots with `controller` (any [`Controller`]; [`Method::controller`] makes
-    /// the paper's).
-    pub fn controller(mut self, controller: Box<dyn Controller>) -> Self {
-        self.deciders = Some(Deciders::Shared(controller));
-        self
-    }
-
-    /// Runs the robots with one of the built-in methods.
-    pub fn method(self, method: Method) -> Self {
-        let c = method.controller(&self.world);
-        self.controller(c)
-    }
-
-    /// Runs each robot with its own controller, `make(robot)` for robots 0..N, called
-    /// `name` in the outputs: for controllers that keep state per robot.
-    pub fn robot_controllers(
-        mut self,
-        name: &str,
-        mut make: impl FnMut(usize) -> Box<dyn RobotController>,
-    ) -> Self {
-        let robots = (0..self.world.robot_count())
-            .map(|i| std::sync::Mutex::new(make(i)))
-            .collect();
-        self.deciders = Some(Deciders::PerRobot {
-            name: name.to_owned(),
-            robots,
-        });
-        self
-    }
-
-    /// Runs the team with `controller`, which decides for every robot of a step in one
-    /// call.
-    pub fn team_controller(mut self, controller: Box<dyn TeamController>) -> Self {
-        self.deciders = Some(Deciders::Team(controller));
-        self
-    }
-
-    /// Sensor noise: the standard deviation of each sensed position, per axis, as a
-    /// fraction of the sensed distance (0.1 = 10%).
-    pub fn noise(mut self, noise: f64) -> Self {
-        self.noise = noise;
-        self
-    }
-
-    /// Adds an observer; observers see each frame in the order they were added.
-    pub fn observer(mut self, observer: &'o mut dyn Observer) -> Self {
-        self.observers.push(Watcher::Borrowed(observer));
-        self
-    }
-
-    /// Adds an observer the simulation owns (and drops with it).
-    pub fn boxed_observer(mut self, observer: Box<dyn Observer + 'o>) -> Self {
-        self.observers.push(Watcher::Owned(observer));
-        self
-    }
-
-    /// Adds a [`Metric`], measured at every frame after the built-in ones.
-    pub fn metric(mut self, metric: Box<dyn Metric>) -> Self {
-        self.metrics.push(metric);
-        self
-    }
-
-    /// Runs at most `steps` control steps (default: the world's limit).
-    pub fn steps(mut self, steps: u64) -> Self {
-        self.steps = Some(steps);
-        self
-    }
-
-    /// How the step's work is shared between threads; never changes a frame.
-    pub fn schedule(mut self, schedule: Schedule) -> Self {
-        self.schedule = schedule;
-        self
-    }
-
-    /// Ends the run cleanly when `token` is stopped.
-    pub fn stop_token(mut self, token: StopToken) -> Self {
-        self.stop = Some(token);
-        self
-    }
-
-    /// Asks the controller (each robot's, with per-robot controllers) to compute its costly
-    /// diagnostics only every `steps` control steps ([`Controller::diagnose_every`]).
-    pub fn diagnose_every(mut self, steps: u64) -> Self {
-        self.diagnose_every = Some(steps);
-        self
-    }
-
-    /// The simulation at its initial frame (frame 0), which every observer has been shown
-    /// (after its [`Observer::on_start`]), ready for [`Simulation::step`]. Errors when a
-    /// metric's name is taken or repeated, or an observer fails to start or to take frame 0
-    /// (the observers are then finished with that failure).
-    pub fn build(self) -> anyhow::Result<Simulation<'o>> {
-        let mut sim = self.start()?;
-        match sim.failure.take() {
-            None => Ok(sim),
-            Some(e) => {
-                let text = anyhow::anyhow!("{e}");
-                sim.finish_with(e)?;
-                Err(text)
-            }
-        }
-    }
-
-    /// Runs to the step limit, the goal (if the world stops there), a stop or a failure.
-    /// Errors only when an observer fails to start or finish; how the run itself ended is
-    /// [`Outcome::end`].
-    pub fn run(self) -> anyhow::Result<Outcome> {
-        self.start()?.run()
-    }
-
-    /// The simulation with its observers started and shown frame 0; an observer's failure
-    /// at frame 0 is kept as the simulation's failure.
-    fn start(self) -> anyhow::Result<Simulation<'o>> {
-        let Builder {
-            world,
-            deciders,
-            noise,
-            steps,
-            observers,
-            metrics,
-            schedule,
-            stop,
-            diagnose_every,
-        } = self;
-        let mut names: Vec<String> = Vec::with_capacity(metrics.len());
-        for m in &metrics {
-            let name = m.name();
-            check_metric_name(name)?;
-            anyhow::ensure!(
-                !names.iter().any(|n| n == name),
-                "metric name {name:?} is given twice"
-            );
-            names.push(name.to_owned());
-        }
-        let deciders = match deciders {
-            Some(d) => d,
-            None => Deciders::Shared(world.method.controller(&world)),
-        };
-        let max_steps = steps.unwrap_or(world.max_steps);
-        let start = std::time::Instant::now();
-        let name = deciders.name().to_owned();
-        let mut core = Core::new(world, deciders, noise, max_steps, stop);
-        if let Some(k) = diagnose_every {
-            core.diagnose_every(k);
-        }
-        let mut sim = Simulation {
-            shower: schedule::Shower::new(observers, metrics, &names),
-            core,
-            info: Info {
-                name,
-                metrics: names,
-            },
-            schedule,
-            start,
-            finished: false,
-            stopped: None,
-            failure: None,
-        };
-        let world = sim.core.world.clone();
-        let info = sim.info.of(&world, &sim.core);
-        for o in sim.shower.observers() {
-            if let Err(e) = o.on_start(&info) {
-                // The run never started: no observer is finished.
-                sim.finished = true;
-                return Err(e);
-            }
-        }
-        let first = sim.core.first_packet();
-        sim.shower.show(&info, first);
-        sim.settle_observers();
-        Ok(sim)
-    }
-}
-
-/// A failure that ends a simulation: [`Simulation::step`]'s error.
-#[derive(Debug, thiserror::Error)]
-pub enum StepError {
-    /// The controller returned a non-finite velocity target.
-    #[error("the controller returned a non-finite velocity target for robot {robot}")]
-    NonFiniteTarget {
-        /// The robot.
-        robot: usize,
-    },
-    /// The physics produced a non-finite state.
-    #[error(transparent)]
-    Physics(QuarantineError),
-    /// An observer failed (a recording could not be written).
-    #[error("{0:#}")]
-    Observer(anyhow::Error),
-    /// The simulation had failed before (at this step) and cannot go on.
-    #[error("the simulation failed at step {step} and cannot go on")]
-    Failed {
-        /// The step of its last frame.
-        step: u64,
-    },
-}
-
-impl From<StepError> for RunEnd {
-    fn from(e: StepError) -> Self {
-        match e {
-            StepError::NonFiniteTarget { robot } => RunEnd::NonFiniteTarget { robot },
-            StepError::Physics(q) => RunEnd::Physics(q),
-            StepError::Observer(e) => RunEnd::ObserverFailed(e),
-            StepError::Failed { step } => {
-                RunEnd::ObserverFailed(anyhow::anyhow!("the simulation failed at step {step}"))
-            }
-        }
-    }
-}
-
-/// A velocity target set from outside that cannot be used ([`Simulation::set_action`]).
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum ActionError {
-    /// No such robot.
-    #[error("robot {robot}: no such robot (the team has {robots})")]
-    NoRobot {
-        /// The robot asked for.
-        robot: usize,
-        /// The team's size.
-        robots: usize,
-    },
-    /// A target with a NaN or infinite component.
-    #[error("robot {robot}: the velocity target ({x}, {y}) is not finite")]
-    NotFinite {
-        /// The robot.
-        robot: usize,
-        /// The target's components.
-        x: f64,
-        /// The target's components.
-        y: f64,
-    },
-}
-
 /// The parts of [`RunInfo`] a simulation owns.
 struct Info {
     name: String,
@@ -629,17 +265,7 @@ pub struct Simulation<'o> {
 impl<'o> Simulation<'o> {
     /// Starts building a run of `world`.
     pub fn builder(world: World) -> Builder<'o> {
-        Builder {
-            world,
-            deciders: None,
-            noise: 0.0,
-            steps: None,
-            observers: Vec::new(),
-            metrics: Vec::new(),
-            schedule: Schedule::Auto,
-            stop: None,
-            diagnose_every: None,
-        }
+        Builder::new(world)
     }
 
     /// The world being run (this instance's).

@@ -102,20 +102,20 @@ impl Schedule {
 /// for a run started outside rayon's pool (not one of `eval`'s parallel jobs), with rayon
 /// allowed two threads or more (`RAYON_NUM_THREADS=1` turns it off) on two cores or more;
 /// with more than two threads, only up to [`HELPER_UNTIL`]. Measured in PERFORMANCE.md.
-pub const HELPER_FROM: usize = 50;
+pub(crate) const HELPER_FROM: usize = 50;
 
 /// Team size from which [`Schedule::Auto`] uses rayon's pool instead of the helper when
 /// rayon has more than two threads (there a hand-off's cost no longer matters).
-pub const HELPER_UNTIL: usize = 2048;
+pub(crate) const HELPER_UNTIL: usize = 2048;
 
 /// Team size from which [`Schedule::Auto`] solves a step's games on rayon's pool.
-pub const PARALLEL_GAMES_FROM: usize = 200;
+pub(crate) const PARALLEL_GAMES_FROM: usize = 200;
 
 /// Team size from which [`Schedule::Auto`] runs the physics beside the frame's showing.
-pub const PHYSICS_BESIDE_FROM: usize = 400;
+pub(crate) const PHYSICS_BESIDE_FROM: usize = 400;
 
 /// Team size from which the pool builds the sensing graph's rows in parallel.
-pub const PARALLEL_NEIGHBOURS_FROM: usize = 2048;
+pub(crate) const PARALLEL_NEIGHBOURS_FROM: usize = 2048;
 
 /// A schedule resolved for a team.
 pub(super) enum Plan {

@@ -89,6 +89,45 @@ pub fn validate(f: WorldFile, default_name: &str) -> Check<World> {
 /// [`validate`], with map images read relative to `dir` (the world file's directory).
 pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World> {
     let s = &f.simulation;
+    let (physics_dt, control_period, substeps) = simulation(s)?;
+    let team = team(&f.team, f.seed)?;
+    let goal = goal(&f.goal, &team.start)?;
+    let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
+    let (obstacles, maps) = obstacles(&f.obstacles, dir)?;
+    let (method, game, sensor) = controller(&f.controller, team.radius, s.allow_collisions)?;
+    let randomize = randomize(&f.randomize)?;
+    check_start(&team, &obstacles)?;
+    let gate = gate(&f.gate)?;
+    let name = if f.name.is_empty() {
+        default_name.to_owned()
+    } else {
+        f.name.clone()
+    };
+    Ok(World {
+        name,
+        seed: f.seed,
+        physics_dt,
+        control_period,
+        substeps: substeps as u32,
+        max_steps: s.max_steps,
+        stop_at_goal: s.stop_at_goal,
+        team,
+        goal,
+        reach_threshold,
+        obstacles,
+        maps,
+        sensor,
+        method,
+        game,
+        randomize,
+        gate,
+        instance: None,
+    })
+}
+
+/// The simulation block: the physics step, the control period (a whole number of physics
+/// steps, returned as `substeps`) and the step limit.
+fn simulation(s: &SimulationSpec) -> Check<(f64, f64, f64)> {
     let physics_dt = positive("simulation.physics_dt", s.physics_dt)?;
     let control_period = positive("simulation.control_period", s.control_period)?;
     let ratio = control_period / physics_dt;
@@ -113,15 +152,31 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
             format!("must be between 1 and {MAX_STEPS}, got {}", s.max_steps),
         );
     }
+    Ok((physics_dt, control_period, substeps))
+}
 
-    let t = &f.team;
+/// The team: the robots' size, mass, limits, drive and start positions.
+fn team(t: &TeamSpec, seed: u64) -> Check<Team> {
     let radius = positive("team.radius", t.radius)?;
     let mass = positive("team.mass", t.mass)?;
     let max_speed = positive("team.max_speed", t.max_speed)?;
     let max_acceleration = positive("team.max_acceleration", t.max_acceleration)?;
     let kinematics = kinematics(&t.kinematics, radius)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(f.seed);
-    let start = match &t.start {
+    let start = start_positions(&t.start, seed)?;
+    Ok(Team {
+        start,
+        radius,
+        mass,
+        max_speed,
+        max_acceleration,
+        kinematics,
+    })
+}
+
+/// The robots' start positions (a grid's jitter drawn from the world's `seed`).
+fn start_positions(spec: &StartSpec, seed: u64) -> Check<Vec<Vec2>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let start = match spec {
         StartSpec::Grid {
             count: n,
             columns,
@@ -179,8 +234,12 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
                 .collect::<Check<Vec<_>>>()?
         }
     };
+    Ok(start)
+}
 
-    let goal = match &f.goal {
+/// Where the team goes, given the robots' `start` (for goals per robot).
+fn goal(spec: &GoalSpec, start: &[Vec2]) -> Check<Goal> {
+    let goal = match spec {
         GoalSpec::Fixed(g) => Goal::Fixed(point("goal", *g)?),
         GoalSpec::Moving { waypoints, speed } => {
             if waypoints.is_empty() {
@@ -217,18 +276,25 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         }
         GoalSpec::Antipodal(c) => {
             let rule = GoalRule::Antipodal(point("goal", *c)?);
-            per_robot_by_rule(rule, &start)?
+            per_robot_by_rule(rule, start)?
         }
         GoalSpec::MirrorX(x) => {
             let x = point("goal", (*x, 0.0))?.x;
-            per_robot_by_rule(GoalRule::MirrorX(x), &start)?
+            per_robot_by_rule(GoalRule::MirrorX(x), start)?
         }
     };
-    let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
+    Ok(goal)
+}
 
-    let mut obstacles = Vec::with_capacity(f.obstacles.len());
+/// The obstacles as shapes, and the map layers they include (images read relative to
+/// `dir`).
+fn obstacles(
+    specs: &[ObstacleSpec],
+    dir: &Path,
+) -> Check<(Vec<Shape>, Vec<std::sync::Arc<map::Layer>>)> {
+    let mut obstacles = Vec::with_capacity(specs.len());
     let mut maps = Vec::new();
-    for (k, o) in f.obstacles.iter().enumerate() {
+    for (k, o) in specs.iter().enumerate() {
         let field = |name: &str| format!("obstacles[{k}].{name}");
         let shape = match o {
             ObstacleSpec::Polygon { points } => {
@@ -313,8 +379,16 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         };
         obstacles.push(shape);
     }
+    Ok((obstacles, maps))
+}
 
-    let c = &f.controller;
+/// The controller: its method, the game's parameters (checked against the robots'
+/// `radius`) and the sensor.
+fn controller(
+    c: &ControllerSpec,
+    radius: f64,
+    allow_collisions: bool,
+) -> Check<(Method, GameParams, Sensor)> {
     let Some(method) = Method::parse(&c.method) else {
         let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
         return bad(
@@ -322,6 +396,34 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
             format!("unknown method {:?}; known: {}", c.method, known.join(", ")),
         );
     };
+    let game = game_params(c)?;
+    if game.tau < 2.0 * radius && !allow_collisions {
+        return bad(
+            "controller.tau",
+            format!(
+                "{} m is below the robots' diameter {} m, so the strategy constraints let robots overlap; to study collisions on purpose set simulation.allow_collisions: true",
+                game.tau,
+                2.0 * radius
+            ),
+        );
+    }
+    let sensor = Sensor {
+        range: positive("controller.sensing_distance", c.sensing_distance)?,
+    };
+    if sensor.range <= game.ideal_distance {
+        return bad(
+            "controller.sensing_distance",
+            format!(
+                "{} must exceed controller.ideal_distance = {}: robots at the ideal distance must sense each other",
+                sensor.range, game.ideal_distance
+            ),
+        );
+    }
+    Ok((method, game, sensor))
+}
+
+/// The game's parameters, each in its range.
+fn game_params(c: &ControllerSpec) -> Check<GameParams> {
     let game = GameParams {
         alpha: positive("controller.alpha", c.alpha)?,
         beta1: non_negative("controller.beta1", c.beta1)?,
@@ -368,30 +470,11 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
             NeighbourGoalsSpec::Own => NeighbourGoals::Own,
         },
     };
-    if game.tau < 2.0 * radius && !s.allow_collisions {
-        return bad(
-            "controller.tau",
-            format!(
-                "{} m is below the robots' diameter {} m, so the strategy constraints let robots overlap; to study collisions on purpose set simulation.allow_collisions: true",
-                game.tau,
-                2.0 * radius
-            ),
-        );
-    }
-    let sensor = Sensor {
-        range: positive("controller.sensing_distance", c.sensing_distance)?,
-    };
-    if sensor.range <= game.ideal_distance {
-        return bad(
-            "controller.sensing_distance",
-            format!(
-                "{} must exceed controller.ideal_distance = {}: robots at the ideal distance must sense each other",
-                sensor.range, game.ideal_distance
-            ),
-        );
-    }
+    Ok(game)
+}
 
-    let r = &f.randomize;
+/// The ranges of the randomised instances.
+fn randomize(r: &RandomizeSpec) -> Check<Randomize> {
     let randomize = Randomize {
         start_offset: non_negative_point("randomize.start_offset", r.start_offset)?,
         start_rotation: non_negative("randomize.start_rotation_deg", r.start_rotation_deg)?
@@ -405,7 +488,14 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         .to_radians(),
         goal_offset: non_negative_point("randomize.goal_offset", r.goal_offset)?,
     };
+    Ok(randomize)
+}
 
+/// The team's start in the world: each robot within the coordinates' range, a heading per
+/// robot when listed, obstacles and robots of a size the physics resolves, and the robots
+/// apart from each other and from the obstacles.
+fn check_start(team: &Team, obstacles: &[Shape]) -> Check<()> {
+    let (start, radius, kinematics) = (&team.start, team.radius, &team.kinematics);
     for (i, p) in start.iter().enumerate() {
         within(&format!("team.start (robot {i})"), *p)?;
     }
@@ -435,9 +525,13 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
     if radius > MAX_COORD {
         return bad("team.radius", format!("{radius} m: at most {MAX_COORD} m"));
     }
-    check_placement(&start, radius, &obstacles)?;
+    check_placement(start, radius, obstacles)?;
+    Ok(())
+}
 
-    let gate = match f.gate.as_slice() {
+/// The gate line, if any: two distinct points.
+fn gate(points: &[P2]) -> Check<Option<(Vec2, Vec2)>> {
+    let gate = match points {
         [] => None,
         [a, b] => {
             let (a, b) = (point("gate[0]", *a)?, point("gate[1]", *b)?);
@@ -456,39 +550,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
             );
         }
     };
-
-    let name = if f.name.is_empty() {
-        default_name.to_owned()
-    } else {
-        f.name.clone()
-    };
-    Ok(World {
-        name,
-        seed: f.seed,
-        physics_dt,
-        control_period,
-        substeps: substeps as u32,
-        max_steps: s.max_steps,
-        stop_at_goal: s.stop_at_goal,
-        team: Team {
-            start,
-            radius,
-            mass,
-            max_speed,
-            max_acceleration,
-            kinematics,
-        },
-        goal,
-        reach_threshold,
-        obstacles,
-        maps,
-        sensor,
-        method,
-        game,
-        randomize,
-        gate,
-        instance: None,
-    })
+    Ok(gate)
 }
 
 /// The robots' drive, checked against their radius (wheels and tracked point within the
