@@ -234,3 +234,20 @@ fn the_checks_see_an_upward_import() {
             .collect()
     );
 }
+
+/// Files by concern: no source file of the crate reaches 800 lines (split a module that
+/// grows past it by what its parts do, as `controller/game/` is).
+#[test]
+fn no_source_file_reaches_800_lines() {
+    let mut files = Vec::new();
+    sources(&common::root().join("src"), &mut files);
+    assert!(files.len() > 20, "found only {} source files", files.len());
+    let long: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let lines = std::fs::read_to_string(f).unwrap().lines().count();
+            (lines >= 800).then(|| format!("{} ({lines} lines)", f.display()))
+        })
+        .collect();
+    assert!(long.is_empty(), "files of 800 lines or more: {long:?}");
+}
