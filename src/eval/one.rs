@@ -129,19 +129,7 @@ pub(super) fn run_until(
         series: Vec::with_capacity(w.max_steps as usize + 1),
         contacts: Vec::new(),
     };
-    let mut controller = config.controller(&w)?;
-    controller.diagnose_every(gap_every);
-    let made = metrics
-        .iter()
-        .map(|m| m.make(&w))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut sim = Simulation::builder(w)
-        .controller(controller)
-        .noise(config.noise)
-        .observer(&mut obs);
-    for m in made {
-        sim = sim.metric(m);
-    }
+    let mut sim = run_builder(w, config, gap_every, metrics)?.observer(&mut obs);
     if let Some(token) = stop {
         sim = sim.stop_token(token.clone());
     }
@@ -155,4 +143,28 @@ pub(super) fn run_until(
         series: obs.series,
         contacts: obs.contacts,
     }))
+}
+
+/// The simulation of one evaluation run of `w` (an instance), before its observers: the
+/// configuration's controller with its diagnostics every `gap_every` steps, at its noise,
+/// with the plan's metrics.
+pub(super) fn run_builder<'o>(
+    w: World,
+    config: &Config,
+    gap_every: u64,
+    metrics: &[super::MetricSpec],
+) -> anyhow::Result<crate::sim::Builder<'o>> {
+    let mut controller = config.controller(&w)?;
+    controller.diagnose_every(gap_every);
+    let made = metrics
+        .iter()
+        .map(|m| m.make(&w))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut sim = Simulation::builder(w)
+        .controller(controller)
+        .noise(config.noise);
+    for m in made {
+        sim = sim.metric(m);
+    }
+    Ok(sim)
 }

@@ -10,7 +10,7 @@ use anyhow::Context;
 
 use super::rows::BadInput;
 use super::*;
-use crate::sim::{Simulation, StopToken};
+use crate::sim::StopToken;
 use crate::world::{self, World};
 
 /// Options of `gamenav eval`.
@@ -661,23 +661,11 @@ fn record_failures(
                 // the run's end, interrupted or not), renamed once the run is whole.
                 let partial = dir.join(format!("{name}.partial"));
                 let mut recorder = crate::record::Recorder::create(&partial, &w, &options)?;
-                let mut controller = config.controller(&w)?;
-                controller.diagnose_every(opts.plan.gap_every);
                 let mut stats = RowObserver::new();
-                let made = opts
-                    .plan
-                    .metrics
-                    .iter()
-                    .map(|m| m.make(&w))
-                    .collect::<anyhow::Result<Vec<_>>>()?;
-                let mut sim = Simulation::builder(w)
-                    .controller(controller)
-                    .noise(config.noise)
-                    .observer(&mut stats)
-                    .observer(&mut recorder);
-                for m in made {
-                    sim = sim.metric(m);
-                }
+                let mut sim =
+                    super::one::run_builder(w, config, opts.plan.gap_every, &opts.plan.metrics)?
+                        .observer(&mut stats)
+                        .observer(&mut recorder);
                 if let Some(token) = &opts.stop {
                     sim = sim.stop_token(token.clone());
                 }
