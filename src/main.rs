@@ -350,14 +350,6 @@ fn say_line(args: std::fmt::Arguments) {
     }
 }
 
-/// Whether the file at `path` starts like a Rerun recording.
-fn is_recording(path: &Path) -> bool {
-    use std::io::Read;
-    let mut magic = [0u8; 3];
-    std::fs::File::open(path)
-        .is_ok_and(|mut f| f.read_exact(&mut magic).is_ok() && &magic == b"RRF")
-}
-
 fn default_recording(world: &Path) -> PathBuf {
     let stem = world
         .file_stem()
@@ -466,7 +458,14 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
         });
         // A recording may replace a recording; anything else only with --force, and never
         // the world file, the recording reproduced or anything but a regular file.
-        files::check_target(&path, "--out", force, is_recording, &inputs).map_err(BadArgument)?;
+        files::check_target(
+            &path,
+            "--out",
+            force,
+            gamenav::record::is_recording,
+            &inputs,
+        )
+        .map_err(BadArgument)?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)
                 .map_err(|e| anyhow::anyhow!("cannot create directory {}: {e}", dir.display()))?;

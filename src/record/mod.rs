@@ -187,3 +187,12 @@ impl Observer for Recorder {
         Ok(())
     }
 }
+
+/// Whether the file at `path` starts like a Rerun recording (what a run may overwrite
+/// without being forced).
+pub fn is_recording(path: &std::path::Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 3];
+    std::fs::File::open(path)
+        .is_ok_and(|mut f| f.read_exact(&mut magic).is_ok() && &magic == b"RRF")
+}

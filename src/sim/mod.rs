@@ -367,6 +367,25 @@ impl<'o> Simulation<'o> {
         self.shower.last_frame()
     }
 
+    /// What robot `robot` senses at the current frame, noise included: the observation its
+    /// controller decides the next step on (noise is a pure function of the run's seed, the
+    /// step and the robot, so asking changes nothing). For a policy driving robots from
+    /// outside ([`Simulation::set_action`]). Panics if `robot` is not in the team.
+    pub fn observation(&self, robot: usize) -> crate::controller::Observation {
+        let mut obs = crate::controller::Observation::default();
+        self.observe_into(robot, &mut obs);
+        obs
+    }
+
+    /// [`Simulation::observation`] into `obs`, reusing its allocations.
+    pub fn observe_into(&self, robot: usize, obs: &mut crate::controller::Observation) {
+        assert!(
+            robot < self.core.positions.len(),
+            "robot {robot} is not in the team"
+        );
+        self.core.observe_into(robot, obs);
+    }
+
     /// Sets robot `robot`'s velocity target for the next step from outside: the robot does
     /// not sense or decide then, and its decision is this target (an RL policy, a
     /// teleoperator, a test). A target faster than the team's maximum speed is scaled
@@ -534,6 +553,14 @@ impl<'o> Simulation<'o> {
     /// [`RunEnd::Stopped`] by the caller) and returns the outcome. Errors when an observer
     /// fails to finish.
     pub fn finish(mut self) -> anyhow::Result<Outcome> {
+        self.close()
+    }
+
+    /// [`Simulation::finish`] without giving the simulation up: the observers are told the
+    /// run ended (a recording is complete), the state stays readable, and later steps
+    /// return [`StepError::Failed`]. Errors when it was finished already, or as `finish`.
+    pub fn close(&mut self) -> anyhow::Result<Outcome> {
+        anyhow::ensure!(!self.finished, "the run has finished already");
         let end = match self.failure.take() {
             Some(e) => e,
             None => self.end().unwrap_or_else(|| {
@@ -544,6 +571,11 @@ impl<'o> Simulation<'o> {
             }),
         };
         self.finish_with(end)
+    }
+
+    /// Whether the observers were told the run ended ([`Simulation::close`]).
+    pub fn is_finished(&self) -> bool {
+        self.finished
     }
 
     fn finish_with(&mut self, end: RunEnd) -> anyhow::Result<Outcome> {
@@ -571,16 +603,7 @@ impl Drop for Simulation<'_> {
     /// `finish` would (their errors are lost then: call `finish` to see them).
     fn drop(&mut self) {
         if !self.finished {
-            let end = match self.failure.take() {
-                Some(e) => e,
-                None => self.end().unwrap_or_else(|| {
-                    RunEnd::Stopped(Stop {
-                        reason: "ended by the caller".into(),
-                        exit_code: 0,
-                    })
-                }),
-            };
-            let _ = self.finish_with(end);
+            let _ = self.close();
         }
     }
 }

@@ -249,6 +249,12 @@ impl Core {
         decisions
     }
 
+    /// Robot `i`'s observation at the current snapshot (with noise), into `obs`.
+    pub(super) fn observe_into(&self, i: usize, obs: &mut Observation) {
+        let (goal, _) = self.goal_now();
+        self.view(goal).observe_into(i, obs);
+    }
+
     /// What the robots sense from, at the current snapshot.
     fn view(&self, goal: Vec2) -> View<'_> {
         View {

@@ -207,6 +207,19 @@ pub struct Randomize {
     pub goal_offset: Vec2,
 }
 
+impl Randomize {
+    /// Whether every range is zero: the world has no randomised instances but itself.
+    pub fn is_empty(&self) -> bool {
+        let zero = |v: Vec2| v.x == 0.0 && v.y == 0.0;
+        zero(self.start_offset)
+            && self.start_rotation == 0.0
+            && self.robot_jitter == 0.0
+            && zero(self.obstacle_offset)
+            && self.obstacle_rotation == 0.0
+            && zero(self.goal_offset)
+    }
+}
+
 /// A seed for stream `stream` of instance `instance` of a world seeded `seed`: the world's
 /// random streams (instance generation, sensor noise, controllers) never share numbers.
 pub fn stream_seed(seed: u64, instance: Option<u64>, stream: u64) -> u64 {
