@@ -24,7 +24,7 @@ longer than ``v_max`` is scaled down to it (the physics then limits the accelera
 ``weights={...}``)::
 
     goal * (progress towards the robot's goal this step, m)
-    - cohesion * control_period * mean over sensed neighbours of ((|d| - R) / R)^2
+    - cohesion * control_period * ((mean distance to the sensed neighbours - R) / R)^2
     - obstacle * max(0, tau - clearance) / tau     (clearance: to the nearest sensed
                                                     obstacle surface)
     - contact * (contact pairs the robot was in this step)
@@ -227,6 +227,12 @@ class GamenavSingleAgentEnv(_GymEnv):
         if self.render_mode != "rgb_array":
             return None
         return _render_rgb(self._env.positions(), self._env.goals(), self.world.radius)
+
+
+if gymnasium is not None:
+    # gymnasium.make("gamenav/SingleAgent-v0", world=..., ...) makes the same environment.
+    gymnasium.register(id="gamenav/SingleAgent-v0",
+                       entry_point="gamenav.env:GamenavSingleAgentEnv")
 
 
 def single_agent_env(world="worlds/obstacle_field.ron", **kwargs) -> GamenavSingleAgentEnv:

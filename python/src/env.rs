@@ -202,17 +202,19 @@ impl Episode {
             }
             self.sim.observe_into(i, &mut self.scratch);
             let o = &self.scratch;
+            // The paper's cohesion measure, per robot: its mean distance to the neighbours
+            // it senses, against the ideal distance R.
             let cohesion = if o.neighbours.is_empty() {
                 0.0
             } else {
-                o.neighbours
+                let mean = o
+                    .neighbours
                     .iter()
-                    .map(|q| {
-                        let e = ((q - o.position).norm() - ideal) / ideal;
-                        e * e
-                    })
+                    .map(|q| (q - o.position).norm())
                     .sum::<f64>()
-                    / o.neighbours.len() as f64
+                    / o.neighbours.len() as f64;
+                let e = (mean - ideal) / ideal;
+                e * e
             };
             let clearance = o
                 .obstacles

@@ -1,0 +1,182 @@
+"""Python controllers: a port of examples/custom_controller.rs gives the Rust example's
+trajectory bit for bit; one call per step for the team; errors come back as exceptions;
+the GIL is released while Rust steps."""
+
+import math
+import re
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import gamenav
+from conftest import ROOT, WORLDS
+
+
+class PotentialField(gamenav.Controller):
+    """examples/custom_controller.rs's controller, vectorised over the robots and written
+    in the Rust example's order of operations (so every float is the same)."""
+
+    name = "potential-field"
+
+    def __init__(self, w):
+        self.max_speed = w.max_speed
+        self.control_period = w.control_period
+        self.range = 2.0 * w.ideal_distance
+        self.gain = 0.6
+        self.stop_distance = w.tau
+        self.calls = 0
+
+    def decide(self, obs):
+        self.calls += 1
+        p = obs["position"]
+        to_goal = obs["goal"] - p
+        dist = np.sqrt(to_goal[:, 0] * to_goal[:, 0] + to_goal[:, 1] * to_goal[:, 1])
+        far = dist > 1e-9
+        safe = np.where(far, dist, 1.0)
+        scale = np.minimum(self.max_speed, safe / self.control_period) / safe
+        v = np.where(far[:, None], to_goal * scale[:, None], 0.0)
+        sensed = [(obs["neighbours"], obs["neighbour_mask"]), (obs["obstacles"], obs["obstacle_mask"])]
+        for points, mask in sensed:
+            for j in range(points.shape[1]):
+                q, m = points[:, j], mask[:, j]
+                away = p - q
+                d = np.maximum(np.sqrt(away[:, 0] * away[:, 0] + away[:, 1] * away[:, 1]), 1e-6)
+                push = m & (d < self.range)
+                k = self.gain * (1.0 / d - 1.0 / self.range)
+                v = np.where(push[:, None], v + away / d[:, None] * k[:, None], v)
+        for points, mask in sensed:
+            for j in range(points.shape[1]):
+                q, m = points[:, j], mask[:, j]
+                toward = q - p
+                d = np.maximum(np.sqrt(toward[:, 0] * toward[:, 0] + toward[:, 1] * toward[:, 1]), 1e-6)
+                along = (v[:, 0] * toward[:, 0] + v[:, 1] * toward[:, 1]) / d
+                brake = m & (d < self.stop_distance) & (along > 0.0)
+                v = np.where(brake[:, None], v - toward / d[:, None] * along[:, None], v)
+        speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
+        over = speed > self.max_speed
+        v = np.where(over[:, None], v * (self.max_speed / np.where(over, speed, 1.0))[:, None], v)
+        return v
+
+
+def rust_example_hash(tmp_path):
+    """The trajectory hash of examples/custom_controller.rs's recorded run."""
+    out = subprocess.run(
+        ["cargo", "run", "--release", "--quiet", "--example", "custom_controller", "--",
+         "--runs", "1", "--out", str(tmp_path / "example")],
+        cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    m = re.search(r"^trajectory hash\s+([0-9a-f]{16})$", out.stdout, re.M)
+    assert m, out.stdout
+    return m.group(1)
+
+
+def test_a_python_port_of_the_rust_example_gives_its_trajectory_bit_for_bit(tmp_path):
+    w = gamenav.World.load(str(WORLDS / "obstacle_field.ron"))
+    c = PotentialField(w)
+    s = gamenav.Simulation(w, controller=c)
+    summary = s.run()
+    assert summary.trajectory_hash == rust_example_hash(tmp_path)
+    # One call per control step for the whole team.
+    assert c.calls == summary.steps
+    assert s.controller_name == "potential-field"
+
+
+def test_the_controller_gets_only_the_robots_not_driven_from_outside():
+    w = gamenav.World.load(str(WORLDS / "obstacle_field.ron"))
+    seen = []
+
+    def ctrl(obs):
+        seen.append(obs["robot"].tolist())
+        return np.zeros((len(obs["robot"]), 2))
+
+    s = gamenav.Simulation(w, controller=ctrl)
+    s.step({1: (0.2, 0.0), 5: (0.0, 0.2)})
+    s.step()
+    n = w.robot_count
+    assert seen[0] == [i for i in range(n) if i not in (1, 5)]
+    assert seen[1] == list(range(n))
+
+
+def test_controller_errors_are_raised_as_python_exceptions():
+    w = gamenav.World.load(str(WORLDS / "obstacle_field.ron"))
+
+    def raises(obs):
+        raise ZeroDivisionError("inside the controller")
+
+    with pytest.raises(ZeroDivisionError, match="inside the controller"):
+        gamenav.Simulation(w, controller=raises).run()
+    with pytest.raises(ZeroDivisionError):
+        gamenav.Simulation(w, controller=raises).step()
+
+    with pytest.raises(ValueError, match=r"shape \[12, 3\].*expected \(12, 2\)"):
+        gamenav.Simulation(w, controller=lambda o: np.zeros((12, 3))).step()
+
+    def nan_for_robot_4(obs):
+        v = np.zeros((len(obs["robot"]), 2))
+        v[4] = np.nan
+        return v
+
+    s = gamenav.Simulation(w, controller=nan_for_robot_4)
+    with pytest.raises(gamenav.GamenavError, match="robot 4"):
+        s.step()
+    with pytest.raises(gamenav.GamenavError):
+        s.step()
+    with pytest.raises(TypeError, match="callable"):
+        gamenav.Simulation(w, controller=42)
+    with pytest.raises(ValueError, match="not both"):
+        gamenav.Simulation(w, controller=raises, method="game")
+
+
+def test_observers_see_every_frame_and_may_stop_the_run():
+    w = gamenav.World.load(str(WORLDS / "obstacle_field.ron"))
+    frames = []
+
+    class Watch:
+        def on_frame(self, frame):
+            frames.append((frame.step, frame.positions.copy(), frame.metrics["cohesion"]))
+            return frame.step < 25
+
+    s = gamenav.Simulation(w)
+    summary = s.run(observers=[Watch()])
+    assert [f[0] for f in frames] == list(range(1, 26))
+    assert summary.steps == 25 and "Python observer" in summary.end
+    assert np.array_equal(frames[-1][1], s.positions)
+
+    def boom(frame):
+        raise KeyError("observer")
+
+    with pytest.raises(KeyError):
+        gamenav.Simulation(w).run(observers=[boom])
+
+    def reads_the_sim(frame):
+        return sim.positions
+
+    sim = gamenav.Simulation(w)
+    with pytest.raises(gamenav.GamenavError, match="running"):
+        sim.run(observers=[reads_the_sim])
+
+
+def test_the_gil_is_released_while_rust_steps():
+    w = gamenav.World.load(str(WORLDS / "swarm_10k.ron"))
+    sim = gamenav.Simulation(w, steps=20)
+    done = threading.Event()
+
+    def run():
+        sim.run()
+        done.set()
+
+    t = threading.Thread(target=run)
+    ticks = 0
+    start = time.perf_counter()
+    t.start()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    t.join()
+    wall = time.perf_counter() - start
+    assert wall > 0.5, wall  # long enough to tell
+    # With the GIL held by the run this thread would get no tick in until it returned.
+    assert ticks > 0.3 * wall / 0.001 * 0.5, (ticks, wall)
