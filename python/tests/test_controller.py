@@ -2,7 +2,7 @@
 trajectory bit for bit; one call per step for the team; errors come back as exceptions;
 the GIL is released while Rust steps."""
 
-import math
+import importlib.util
 import re
 import subprocess
 import threading
@@ -15,50 +15,25 @@ import gamenav
 from conftest import ROOT, WORLDS
 
 
-class PotentialField(gamenav.Controller):
-    """examples/custom_controller.rs's controller, vectorised over the robots and written
-    in the Rust example's order of operations (so every float is the same)."""
+def load_example():
+    """examples/python/custom_controller.py, the Python port of the Rust example's
+    controller (written in its order of operations, so every float is the same)."""
+    spec = importlib.util.spec_from_file_location(
+        "custom_controller", ROOT / "examples" / "python" / "custom_controller.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
-    name = "potential-field"
 
-    def __init__(self, w):
-        self.max_speed = w.max_speed
-        self.control_period = w.control_period
-        self.range = 2.0 * w.ideal_distance
-        self.gain = 0.6
-        self.stop_distance = w.tau
-        self.calls = 0
+class Counting:
+    """A controller wrapped to count its calls."""
 
-    def decide(self, obs):
+    def __init__(self, inner):
+        self.inner, self.calls, self.name = inner, 0, inner.name
+
+    def __call__(self, obs):
         self.calls += 1
-        p = obs["position"]
-        to_goal = obs["goal"] - p
-        dist = np.sqrt(to_goal[:, 0] * to_goal[:, 0] + to_goal[:, 1] * to_goal[:, 1])
-        far = dist > 1e-9
-        safe = np.where(far, dist, 1.0)
-        scale = np.minimum(self.max_speed, safe / self.control_period) / safe
-        v = np.where(far[:, None], to_goal * scale[:, None], 0.0)
-        sensed = [(obs["neighbours"], obs["neighbour_mask"]), (obs["obstacles"], obs["obstacle_mask"])]
-        for points, mask in sensed:
-            for j in range(points.shape[1]):
-                q, m = points[:, j], mask[:, j]
-                away = p - q
-                d = np.maximum(np.sqrt(away[:, 0] * away[:, 0] + away[:, 1] * away[:, 1]), 1e-6)
-                push = m & (d < self.range)
-                k = self.gain * (1.0 / d - 1.0 / self.range)
-                v = np.where(push[:, None], v + away / d[:, None] * k[:, None], v)
-        for points, mask in sensed:
-            for j in range(points.shape[1]):
-                q, m = points[:, j], mask[:, j]
-                toward = q - p
-                d = np.maximum(np.sqrt(toward[:, 0] * toward[:, 0] + toward[:, 1] * toward[:, 1]), 1e-6)
-                along = (v[:, 0] * toward[:, 0] + v[:, 1] * toward[:, 1]) / d
-                brake = m & (d < self.stop_distance) & (along > 0.0)
-                v = np.where(brake[:, None], v - toward / d[:, None] * along[:, None], v)
-        speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
-        over = speed > self.max_speed
-        v = np.where(over[:, None], v * (self.max_speed / np.where(over, speed, 1.0))[:, None], v)
-        return v
+        return self.inner(obs)
 
 
 def rust_example_hash(tmp_path):
@@ -75,7 +50,7 @@ def rust_example_hash(tmp_path):
 
 def test_a_python_port_of_the_rust_example_gives_its_trajectory_bit_for_bit(tmp_path):
     w = gamenav.World.load(str(WORLDS / "obstacle_field.ron"))
-    c = PotentialField(w)
+    c = Counting(load_example().PotentialField(w))
     s = gamenav.Simulation(w, controller=c)
     summary = s.run()
     assert summary.trajectory_hash == rust_example_hash(tmp_path)
