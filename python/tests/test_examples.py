@@ -32,3 +32,16 @@ def test_custom_controller_records_its_run(tmp_path):
     out = run("custom_controller.py", "--record", str(rrd))
     assert "trajectory hash" in out
     assert rrd.read_bytes()[:3] == b"RRF"
+
+
+def test_the_readmes_five_lines_run_as_shown():
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("## From Python"):]
+    block = section[section.index("```python\n") + len("```python\n"):]
+    block = block[:block.index("```")]
+    assert len(block.strip().splitlines()) == 5
+    out = subprocess.run([sys.executable, "-c", block], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    h, shape, cohesion = out.stdout.split(maxsplit=2)
+    assert len(h) == 16 and shape.startswith("(12,")
