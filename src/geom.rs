@@ -225,6 +225,36 @@ impl Shape {
         v
     }
 
+    /// Whether the segment from `a` to `b` passes through the shape before reaching `b`
+    /// (parry's ray cast, solid: a segment starting inside is blocked).
+    pub fn blocks(&self, a: Vec2, b: Vec2) -> bool {
+        use parry::query::{Ray, RayCast};
+        // The segment up to a micrometre before `b`: a point on this shape's boundary (or
+        // on a neighbouring map block's shared edge) does not hide itself.
+        let d = b - a;
+        let max = 1.0 - 1e-6 / d.norm().max(1e-6);
+        if max <= 0.0 {
+            return false;
+        }
+        match self.parry() {
+            Parry::Posed(shape, origin, angle) => {
+                let ray = Ray::new(pv(to_frame(a - origin, angle)), pv(to_frame(d, angle)));
+                match &shape {
+                    Local::Ball(s) => s.intersects_local_ray(&ray, max),
+                    Local::Cuboid(s) => s.intersects_local_ray(&ray, max),
+                    Local::Capsule(s) => s.intersects_local_ray(&ray, max),
+                }
+            }
+            Parry::Polygon(points) => {
+                let ray = Ray::new(pv(a), pv(d));
+                (0..points.len()).any(|k| {
+                    parry::shape::Segment::new(pv(points[k]), pv(points[(k + 1) % points.len()]))
+                        .intersects_local_ray(&ray, max)
+                })
+            }
+        }
+    }
+
     /// The smallest axis-aligned box holding the shape: its lower and upper corners
     /// (parry's bounding box of the posed shape).
     pub fn aabb(&self) -> (Vec2, Vec2) {

@@ -23,6 +23,7 @@ pub mod navigation;
 pub mod physics;
 pub mod record;
 pub mod sensing;
+pub mod sight;
 pub mod sim;
 pub mod summary;
 pub mod text;

@@ -269,6 +269,17 @@ impl Neighbours {
         Self { start, list }
     }
 
+    /// The graph of the given rows (robot i's neighbours, ascending), robot by robot.
+    pub fn from_rows<R: Iterator<Item = u32>>(rows: impl Iterator<Item = R>) -> Self {
+        let mut start = vec![0];
+        let mut list = Vec::new();
+        for row in rows {
+            list.extend(row);
+            start.push(list.len());
+        }
+        Self { start, list }
+    }
+
     /// Robots indexed.
     pub fn len(&self) -> usize {
         self.start.len().saturating_sub(1)

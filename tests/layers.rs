@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 
 /// The crate's top-level modules, lowest first: geometry, numbers and files as outputs
 /// write them, the robots' motion, the
-/// controllers (plain data in and out), sensing, the checked world, metrics of a frame,
+/// controllers (plain data in and out), sensing, the checked world, line of sight, metrics
+/// of a frame,
 /// rapier's world, the run (the step and its schedules), the observers (navigation
 /// metrics, the summary, the recorder), the evaluation, and the bench at the top (the CLI,
 /// `main.rs`, is above them all).
@@ -21,6 +22,7 @@ const LAYERS: &[&str] = &[
     "controller",
     "sensing",
     "world",
+    "sight",
     "metrics",
     "physics",
     "sim",

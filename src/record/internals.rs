@@ -7,12 +7,11 @@ use crate::geom::{Vec2, circle};
 use crate::sim::Frame;
 use crate::world::World;
 
-/// State of the internals layer: the previous frame's positions and neighbour lists (the
-/// ones the decisions of the next frame were made from).
+/// State of the internals layer: the previous frame's positions (those the decisions of the
+/// next frame were made from; the frame itself names the neighbours they were made on).
 #[derive(Default)]
 pub(super) struct Internals {
     positions: Vec<Vec2>,
-    neighbours: crate::sensing::Neighbours,
 }
 
 impl Recorder {
@@ -60,7 +59,8 @@ impl Recorder {
                 }
                 if let Some(g) = d.diagnostics::<GameDiagnostics>() {
                     if !g.estimates.is_empty() {
-                        let neighbours = state.neighbours.of(i);
+                        // The neighbours the decision was made on, as the estimates are.
+                        let neighbours = f.sensed.of(i);
                         let pairs: Vec<(Vec2, Vec2)> = neighbours
                             .iter()
                             .zip(&g.estimates)
@@ -119,7 +119,6 @@ impl Recorder {
             }
         }
         state.positions = f.positions.to_vec();
-        state.neighbours = f.neighbours.clone();
         Ok(())
     }
 }

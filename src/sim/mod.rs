@@ -71,6 +71,10 @@ pub struct Frame<'a> {
     pub(crate) eigensolver_iterations: u32,
     /// Every robot's neighbours within sensing distance at this frame's positions.
     pub neighbours: &'a sensing::Neighbours,
+    /// The neighbours each robot sensed for this step's decisions, in its observation's
+    /// order: the previous frame's neighbours in range, of them those in its line of sight
+    /// and field of view (the world's `sensor`; all of them by default).
+    pub sensed: &'a sensing::Neighbours,
     /// How wrong the decisions' estimates of the neighbours were, per (robot, sensed
     /// neighbour) pair, grouped by robot (empty for frame 0 and for methods that estimate
     /// nothing): see [`crate::metrics::estimation`].

@@ -324,6 +324,7 @@ fn frame_of<'s>(
         contacts: &p.contacts,
         eigensolver_iterations: iterations,
         neighbours: &p.neighbours,
+        sensed: &p.sensed,
         estimates,
         extra,
     }

@@ -36,6 +36,13 @@ pub(super) struct Core {
     pub(super) wheels: Arc<Vec<[f64; 2]>>,
     /// Every robot's neighbours within sensing distance at the current positions.
     pub(super) neighbours: Arc<sensing::Neighbours>,
+    /// Of those, the ones each robot sees (line of sight, field of view): the same graph
+    /// when the world's sensor sees everything in range.
+    seen: Arc<sensing::Neighbours>,
+    /// The obstacles as line-of-sight blockers, when obstacles occlude.
+    occluders: Option<crate::sight::Occluders>,
+    /// Where each robot faces now, for a field of view short of the circle (else empty).
+    facing: Vec<Vec2>,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.
     obstacle_index: Option<sensing::ObstacleIndex>,
     /// Velocity targets set from outside for the next step, per robot.
@@ -59,7 +66,9 @@ impl Core {
             .then(|| sensing::ObstacleIndex::new(&world.obstacles, world.sensor.range));
         let positions = Arc::new(physics.positions());
         let neighbours = Arc::new(sensing::Neighbours::new(&positions, world.sensor.range));
-        Self {
+        let occluders = (world.sensor.occlusion != crate::world::schema::Occlusion::None)
+            .then(|| crate::sight::Occluders::new(&world.obstacles));
+        let mut core = Self {
             noise_seed: stream_seed(world.seed, world.instance, streams::NOISE),
             controller_seed: stream_seed(world.seed, world.instance, streams::CONTROLLER),
             velocities: Arc::new(physics.velocities()),
@@ -74,9 +83,46 @@ impl Core {
             max_steps,
             step: 0,
             positions,
+            seen: neighbours.clone(),
             neighbours,
+            occluders,
+            facing: Vec::new(),
             obstacle_index,
             team_observations: Vec::new(),
+        };
+        core.update_sight();
+        core
+    }
+
+    /// What each robot sees at the current snapshot ([`Core::seen`], [`Core::facing`]): the
+    /// neighbours in range themselves when the sensor sees everything in range.
+    fn update_sight(&mut self) {
+        if self.world.sensor.sees_everything() {
+            self.seen = self.neighbours.clone();
+            return;
+        }
+        self.facing = if self.world.sensor.fov >= std::f64::consts::TAU {
+            vec![Vec2::zeros(); self.positions.len()]
+        } else {
+            let (goal, _) = self.goal_now();
+            let goals = self.world.goal.per_robot();
+            crate::sight::facing(&self.positions, &self.velocities, &self.headings, &|i| {
+                goals.map_or(goal, |g| g[i])
+            })
+        };
+        self.seen = Arc::new(self.sight().visible());
+    }
+
+    /// Line of sight at the current snapshot (when the sensor does not see everything).
+    fn sight(&self) -> crate::sight::Sight<'_> {
+        crate::sight::Sight {
+            sensor: &self.world.sensor,
+            positions: &self.positions,
+            facing: &self.facing,
+            radius: self.world.team.radius,
+            obstacles: &self.world.obstacles,
+            occluders: self.occluders.as_ref(),
+            in_range: &self.neighbours,
         }
     }
 
@@ -177,14 +223,13 @@ impl Core {
             self.headings = Arc::new(self.physics.headings());
             self.wheels = Arc::new(self.physics.wheel_speeds());
         }
-        let sensed = std::mem::replace(
-            &mut self.neighbours,
-            Arc::new(sensing::Neighbours::build(
-                &self.positions,
-                self.world.sensor.range,
-                schedule,
-            )),
-        );
+        self.neighbours = Arc::new(sensing::Neighbours::build(
+            &self.positions,
+            self.world.sensor.range,
+            schedule,
+        ));
+        let sensed = self.seen.clone();
+        self.update_sight();
         // Measured and shown by the schedule.
         Ok(self.packet(decisions, contacts, sensed))
     }
@@ -262,7 +307,8 @@ impl Core {
             positions: &self.positions,
             velocities: &self.velocities,
             headings: &self.headings,
-            neighbours: &self.neighbours,
+            neighbours: &self.seen,
+            sight: (!self.world.sensor.sees_everything()).then(|| self.sight()),
             obstacle_index: self.obstacle_index.as_ref(),
             goal,
             step: self.step,
@@ -274,7 +320,7 @@ impl Core {
 
     /// The initial frame's packet, to be shown.
     pub(super) fn first_packet(&self) -> Packet {
-        self.packet(Vec::new(), Default::default(), self.neighbours.clone())
+        self.packet(Vec::new(), Default::default(), self.seen.clone())
     }
 
     /// The current frame, with the decisions and contacts that led to it and the sensing
@@ -332,6 +378,8 @@ struct View<'a> {
     velocities: &'a [Vec2],
     headings: &'a [f64],
     neighbours: &'a sensing::Neighbours,
+    /// Line of sight, when the sensor does not see everything in range.
+    sight: Option<crate::sight::Sight<'a>>,
     obstacle_index: Option<&'a sensing::ObstacleIndex>,
     goal: Vec2,
     step: u64,
@@ -358,6 +406,21 @@ impl View<'_> {
         );
         obs.heading = self.headings.get(i).copied();
         obs.step = self.step;
+        if let Some(sight) = &self.sight {
+            // Only the obstacle points in view and in sight (the neighbours were chosen
+            // so already): a point is its own obstacle's nearest, which cannot hide it.
+            let mut k = 0;
+            let shapes = &mut obs.obstacle_shapes;
+            obs.obstacles.retain(|&q| {
+                let keep = sight.sees(i, q, None, None);
+                if !keep {
+                    shapes.remove(k);
+                } else {
+                    k += 1;
+                }
+                keep
+            });
+        }
         if self.noise > 0.0 {
             sensing::add_noise(
                 obs,

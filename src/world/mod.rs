@@ -151,6 +151,19 @@ pub struct Team {
 pub struct Sensor {
     /// Sensing distance, m: neighbours and obstacles within it are sensed.
     pub range: f64,
+    /// What blocks the line of sight (the world file's `sensor.occlusion`).
+    pub occlusion: schema::Occlusion,
+    /// Field of view, radians, centred on where the robot faces (`sensor.fov_deg`; 2 pi:
+    /// every direction).
+    pub fov: f64,
+}
+
+impl Sensor {
+    /// Whether the robots sense everything within range (no occlusion, a full field of
+    /// view): the paper's model.
+    pub fn sees_everything(&self) -> bool {
+        self.occlusion == schema::Occlusion::None && self.fov >= std::f64::consts::TAU
+    }
 }
 
 /// A validated world: every value checked, units SI, angles in radians.
@@ -582,6 +595,13 @@ impl World {
             g.tolerance,
             g.max_iterations,
             g.action
+        );
+        let _ = writeln!(
+            s,
+            "  sensor: range {} m, occlusion {:?}, field of view {} deg",
+            self.sensor.range,
+            self.sensor.occlusion,
+            crate::text::fmt_num(self.sensor.fov.to_degrees())
         );
         let r = &self.randomize;
         let _ = writeln!(

@@ -42,6 +42,50 @@ pub struct WorldFile {
     /// that cross it and the flow rate through it are measured. Default: none (`[]`).
     #[serde(default)]
     pub gate: Vec<P2>,
+    /// What the robots' sensors see within their range (`controller.sensing_distance`).
+    /// Default: everything in range, in every direction, through obstacles (the paper's
+    /// model).
+    #[serde(default)]
+    pub sensor: SensorSpec,
+}
+
+/// The robots' sensing beyond its range: line of sight and field of view.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    /// What blocks the line of sight to a neighbour or an obstacle point. Default `None`.
+    #[serde(default)]
+    pub occlusion: Occlusion,
+    /// Field of view, degrees, centred on where the robot faces (its heading with a
+    /// differential drive; its direction of motion, or towards its goal when nearly
+    /// still, for a holonomic robot). Default 360: every direction.
+    #[serde(default = "full_circle")]
+    pub fov_deg: f64,
+}
+
+fn full_circle() -> f64 {
+    360.0
+}
+
+impl Default for SensorSpec {
+    fn default() -> Self {
+        Self {
+            occlusion: Occlusion::None,
+            fov_deg: full_circle(),
+        }
+    }
+}
+
+/// What blocks a robot's line of sight ([`SensorSpec::occlusion`]).
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+pub enum Occlusion {
+    /// Nothing: robots sense through walls and map cells (the paper's model).
+    #[default]
+    None,
+    /// The obstacles (points, boxes, polygons, walls, map cells).
+    Obstacles,
+    /// The obstacles and the other robots' disks.
+    ObstaclesAndRobots,
 }
 
 /// Ranges of the randomised instances: each offset is drawn uniformly in [-x, x] x [-y, y].

@@ -42,6 +42,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
     let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
     let (obstacles, maps, files) = super::obstacles::obstacles(&f.obstacles, dir)?;
     let (method, game, sensor) = controller(&f.controller, team.radius, s.allow_collisions)?;
+    let sensor = sensing(&f.sensor, sensor)?;
     let randomize = randomize(&f.randomize)?;
     check_start(&team, &obstacles)?;
     let gate = gate(&f.gate)?;
@@ -269,6 +270,8 @@ fn controller(
         );
     }
     let sensor = Sensor {
+        occlusion: super::schema::Occlusion::None,
+        fov: std::f64::consts::TAU,
         range: positive("controller.sensing_distance", c.sensing_distance)?,
     };
     if sensor.range <= game.ideal_distance {
@@ -569,4 +572,27 @@ pub(super) fn per_robot_by_rule(rule: GoalRule, start: &[Vec2]) -> Check<Goal> {
         point(&format!("goal (robot {k}'s)"), (g.x, g.y))?;
     }
     Ok(Goal::PerRobot { goals, rule })
+}
+
+/// The sensor's line of sight and field of view (`sensor`), beside its range.
+fn sensing(spec: &super::schema::SensorSpec, range: Sensor) -> Check<Sensor> {
+    let fov = spec.fov_deg;
+    if !(fov.is_finite() && fov > 0.0 && fov <= 360.0) {
+        return bad(
+            "sensor.fov_deg",
+            format!(
+                "must be above 0 and at most 360 degrees, got {}",
+                crate::text::fmt_err(fov)
+            ),
+        );
+    }
+    Ok(Sensor {
+        occlusion: spec.occlusion,
+        fov: if fov == 360.0 {
+            std::f64::consts::TAU
+        } else {
+            fov.to_radians()
+        },
+        ..range
+    })
 }

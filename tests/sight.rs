@@ -1,0 +1,210 @@
+//! Line of sight and field of view (the world file's `sensor` section): what a robot senses
+//! across a wall, a map cell and another robot, and inside or outside its field of view;
+//! and that a run with them keeps its invariants and its determinism.
+
+mod common;
+
+use gamenav::geom::Vec2;
+use gamenav::sim::Simulation;
+use gamenav::world::{self, World};
+
+/// Two robots 2 m apart on either side of `between` (an obstacle line of the world file),
+/// with a `sensor` section.
+fn facing_pair(between: &str, sensor: &str, dir: &std::path::Path) -> World {
+    let text = format!(
+        r#"World(
+    name: "pair",
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 50, stop_at_goal: false),
+    team: (start: Positions([(-1.0, 0.0), (1.0, 0.0)]), radius: 0.25, mass: 5.0, max_speed: 1.0,
+           max_acceleration: 3.0),
+    goal: Fixed((0.0, 5.0)),
+    reach_threshold: 0.5,
+    obstacles: [{between}],
+    controller: (alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+                 sensing_distance: 3.5),
+    sensor: {sensor},
+)"#
+    );
+    let path = dir.join("pair.ron");
+    std::fs::write(&path, text).unwrap();
+    world::load(&path).unwrap()
+}
+
+fn observation(w: World, robot: usize) -> gamenav::controller::Observation {
+    Simulation::builder(w).build().unwrap().observation(robot)
+}
+
+const WALL: &str = "Wall(points: [(0.0, -2.0), (0.0, 2.0)], thickness: 0.2)";
+
+#[test]
+fn robots_across_a_wall_sense_each_other_only_without_occlusion() {
+    let dir = common::tempdir().unwrap();
+    let through = observation(facing_pair(WALL, "(occlusion: None)", dir.path()), 0);
+    assert_eq!(through.neighbours, vec![Vec2::new(1.0, 0.0)]);
+    let blocked = observation(facing_pair(WALL, "(occlusion: Obstacles)", dir.path()), 0);
+    assert!(blocked.neighbours.is_empty(), "{:?}", blocked.neighbours);
+    assert!(blocked.neighbour_velocities.is_empty());
+    // The wall itself is still seen: its nearest point, which nothing hides.
+    assert_eq!(blocked.obstacles.len(), 1);
+    assert!((blocked.obstacles[0] - Vec2::new(-0.1, 0.0)).norm() < 1e-9);
+    // Robot 1 the same from its side.
+    let other = observation(facing_pair(WALL, "(occlusion: Obstacles)", dir.path()), 1);
+    assert!(other.neighbours.is_empty());
+}
+
+#[test]
+fn robots_across_a_map_cell_sense_each_other_only_without_occlusion() {
+    let dir = common::tempdir().unwrap();
+    // A map 4 m x 4 m of 10 cm cells, its origin at (-2, -2): one column of occupied cells
+    // at x in [-0.1, 0.1], y in [-1, 1].
+    common::write_png(&dir.path().join("cell.png"), 40, 40, |c, r| {
+        let x = -2.0 + (c as f64 + 0.5) * 0.1;
+        let y = 2.0 - (r as f64 + 0.5) * 0.1;
+        if x.abs() < 0.1 && y.abs() < 1.0 {
+            0
+        } else {
+            255
+        }
+    });
+    let map = r#"Map(image: "cell.png", resolution: 0.1, origin: (-2.0, -2.0), threshold: 0.5)"#;
+    let through = observation(facing_pair(map, "(occlusion: None)", dir.path()), 0);
+    assert_eq!(through.neighbours.len(), 1);
+    let blocked = observation(facing_pair(map, "(occlusion: Obstacles)", dir.path()), 0);
+    assert!(blocked.neighbours.is_empty(), "{:?}", blocked.neighbours);
+    assert!(
+        !blocked.obstacles.is_empty(),
+        "the cells facing the robot are seen"
+    );
+    // Every obstacle point seen lies on the robot's side of the cells.
+    assert!(
+        blocked.obstacles.iter().all(|q| q.x < 0.0),
+        "{:?}",
+        blocked.obstacles
+    );
+    assert!(through.obstacles.len() >= blocked.obstacles.len());
+}
+
+#[test]
+fn a_robot_hides_the_robot_behind_it_only_with_robot_occlusion() {
+    let dir = common::tempdir().unwrap();
+    let text = |occlusion: &str| {
+        format!(
+            r#"World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 50),
+    team: (start: Positions([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (1.0, 1.5)]), radius: 0.25,
+           mass: 5.0, max_speed: 1.0, max_acceleration: 3.0),
+    goal: Fixed((0.0, 5.0)),
+    reach_threshold: 0.5,
+    controller: (alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+                 sensing_distance: 3.5),
+    sensor: (occlusion: {occlusion}),
+)"#
+        )
+    };
+    let path = dir.path().join("line.ron");
+    std::fs::write(&path, text("Obstacles")).unwrap();
+    let obs = observation(world::load(&path).unwrap(), 0);
+    assert_eq!(obs.neighbours.len(), 3, "{:?}", obs.neighbours);
+    std::fs::write(&path, text("ObstaclesAndRobots")).unwrap();
+    let obs = observation(world::load(&path).unwrap(), 0);
+    // Robot 2, straight behind robot 1, is hidden; robot 3, off the line, is not.
+    assert_eq!(
+        obs.neighbours,
+        vec![Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.5)],
+        "{:?}",
+        obs.neighbours
+    );
+}
+
+#[test]
+fn the_field_of_view_is_about_where_the_robot_faces() {
+    let dir = common::tempdir().unwrap();
+    // Holonomic robots at rest face their goal, (0, 5): straight up. With a 90 degree field
+    // of view neither sees the other (each is at 90 degrees from its goal direction)...
+    let w = facing_pair("", "(fov_deg: 90)", dir.path());
+    assert!(observation(w, 0).neighbours.is_empty());
+    // ...with 181 degrees each does.
+    let w = facing_pair("", "(fov_deg: 181)", dir.path());
+    assert_eq!(observation(w, 0).neighbours.len(), 1);
+    // Moving, a robot faces its direction of motion: robot 0 driven towards robot 1 sees it
+    // after a few steps, and robot 1 (at rest, facing up) still does not see robot 0.
+    let w = facing_pair("", "(fov_deg: 90)", dir.path());
+    let mut sim = Simulation::builder(w).build().unwrap();
+    for _ in 0..5 {
+        sim.set_action(0, Vec2::new(0.5, 0.0)).unwrap();
+        sim.set_action(1, Vec2::zeros()).unwrap();
+        sim.step().unwrap();
+    }
+    assert_eq!(sim.observation(0).neighbours.len(), 1);
+    assert!(sim.observation(1).neighbours.is_empty());
+}
+
+#[test]
+fn a_field_of_view_out_of_range_is_refused_naming_the_field() {
+    let dir = common::tempdir().unwrap();
+    for bad in ["(fov_deg: 0)", "(fov_deg: 361)", "(fov_deg: -10)"] {
+        let path = dir.path().join("bad.ron");
+        let text = std::fs::read_to_string(common::root().join("worlds/doorway.ron"))
+            .unwrap()
+            .replace(
+                "sensor: (occlusion: None, fov_deg: 360)",
+                &format!("sensor: {bad}"),
+            );
+        std::fs::write(&path, text).unwrap();
+        let e = world::load(&path).unwrap_err().to_string();
+        assert!(e.contains("sensor.fov_deg"), "{e}");
+    }
+    let path = dir.path().join("bad.ron");
+    let text = std::fs::read_to_string(common::root().join("worlds/doorway.ron"))
+        .unwrap()
+        .replace("occlusion: None", "occlusion: Walls");
+    std::fs::write(&path, text).unwrap();
+    let e = world::load(&path).unwrap_err().to_string();
+    assert!(e.contains("Walls"), "{e}");
+}
+
+#[test]
+fn runs_with_occlusion_keep_their_invariants_and_are_deterministic() {
+    for name in ["doorway", "room_map"] {
+        let path = common::root().join(format!("worlds/{name}.ron"));
+        let text = std::fs::read_to_string(&path).unwrap().replace(
+            "sensor: (occlusion: None, fov_deg: 360)",
+            "sensor: (occlusion: ObstaclesAndRobots, fov_deg: 200)",
+        );
+        assert!(text.contains("ObstaclesAndRobots"));
+        let run = |text: &str| {
+            let w = world::parse(text, &path).unwrap();
+            let r = w.team.radius;
+            let v_max = w.team.max_speed;
+            let mut sim = Simulation::builder(w)
+                .noise(0.1)
+                .steps(300)
+                .build()
+                .unwrap();
+            let mut hash = gamenav::files::Fnv1a::default();
+            let mut seen_fewer = false;
+            while sim.end().is_none() {
+                sim.step().unwrap();
+                let f = sim.frame();
+                hash.write_frame(f.positions, f.velocities);
+                for (i, p) in f.positions.iter().enumerate() {
+                    assert!(p.x.is_finite() && p.y.is_finite());
+                    assert!(f.velocities[i].norm() <= v_max * 1.05);
+                    for q in &f.positions[i + 1..] {
+                        assert!((p - q).norm() > 2.0 * r - 0.05, "{name}: robots overlap");
+                    }
+                }
+                let n = f.positions.len();
+                seen_fewer |=
+                    (0..n).any(|i| sim.observation(i).neighbours.len() < f.neighbours.of(i).len());
+            }
+            (hash.0, seen_fewer)
+        };
+        let (a, fewer) = run(&text);
+        let (b, _) = run(&text);
+        assert_eq!(a, b, "{name}: not deterministic");
+        assert!(fewer, "{name}: occlusion hid no neighbour in the whole run");
+        let original = std::fs::read_to_string(&path).unwrap();
+        assert_ne!(run(&original).0, a, "{name}: occlusion changed nothing");
+    }
+}
