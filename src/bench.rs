@@ -122,6 +122,12 @@ impl Drive {
             .find(|d| d.name() == name)
     }
 
+    /// [`Drive::parse`] with the command line's error.
+    pub fn parse_arg(name: &str) -> Result<Drive, String> {
+        Self::parse(name)
+            .ok_or_else(|| format!("unknown drive {name:?}; known: holonomic, diff-drive"))
+    }
+
     /// `world` with this drive: the differential drive of the `*_diff_drive.ron` worlds
     /// (wheels 0.4 m apart, 1 m/s, 3 m/s^2, the tracked point 0.1 m ahead, facing the goal).
     pub fn apply(self, mut world: World) -> World {
@@ -136,6 +142,52 @@ impl Drive {
                     heading: crate::kinematics::Heading::TowardsGoal,
                 });
         }
+        world
+    }
+}
+
+/// What the robots of a bench run sense: everything in range (the swarm world's), or only
+/// what is in their line of sight (the world file's `sensor.occlusion`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sensing {
+    Range,
+    Occlusion,
+    OcclusionRobots,
+}
+
+impl Sensing {
+    /// Every sensing variant, in the table's order.
+    pub const ALL: [Sensing; 3] = [Sensing::Range, Sensing::Occlusion, Sensing::OcclusionRobots];
+
+    /// The name on the command line and in the table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sensing::Range => "range",
+            Sensing::Occlusion => "occlusion",
+            Sensing::OcclusionRobots => "occlusion-robots",
+        }
+    }
+
+    /// The sensing called `name`.
+    pub fn parse(name: &str) -> Option<Sensing> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+
+    /// [`Sensing::parse`] with the command line's error.
+    pub fn parse_arg(name: &str) -> Result<Sensing, String> {
+        Self::parse(name).ok_or_else(|| {
+            format!("unknown sensing {name:?}; known: range, occlusion, occlusion-robots")
+        })
+    }
+
+    /// `world` with this sensing: `occlusion: None`, `Obstacles` or `ObstaclesAndRobots`.
+    pub fn apply(self, mut world: World) -> World {
+        use crate::world::schema::Occlusion;
+        world.sensor.occlusion = match self {
+            Sensing::Range => Occlusion::None,
+            Sensing::Occlusion => Occlusion::Obstacles,
+            Sensing::OcclusionRobots => Occlusion::ObstaclesAndRobots,
+        };
         world
     }
 }
@@ -159,6 +211,7 @@ pub struct Row {
     pub robots: usize,
     pub method: Method,
     pub drive: Drive,
+    pub sensing: Sensing,
     pub steps: u64,
     /// Simulated seconds.
     pub simulated: f64,
@@ -321,12 +374,15 @@ fn full(
 
 /// Benchmarks `robots` (each size in turn) for `seconds` simulated seconds with `method`,
 /// `repeats` times per variant, writing the recordings into `scratch` (deleted after
-/// measuring). With several `drives`, each repeat runs every drive's variants in turn, so
-/// they are measured side by side. `progress` hears about every finished measurement.
+/// measuring). With several `drives` or `sensings`, each repeat runs every (drive, sensing)
+/// pair's variants in turn, so they are measured side by side. `progress` hears about every
+/// finished measurement.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     robots: &[usize],
     methods: &[Method],
     drives: &[Drive],
+    sensings: &[Sensing],
     seconds: f64,
     repeats: usize,
     scratch: &Path,
@@ -335,18 +391,25 @@ pub fn run(
     let mut rows = Vec::new();
     for &n in robots {
         let swarm = swarm_world(n)?;
-        let worlds: Vec<World> = drives.iter().map(|d| d.apply(swarm.clone())).collect();
+        let variants: Vec<(Drive, Sensing)> = drives
+            .iter()
+            .flat_map(|&d| sensings.iter().map(move |&s| (d, s)))
+            .collect();
+        let worlds: Vec<World> = variants
+            .iter()
+            .map(|(d, s)| s.apply(d.apply(swarm.clone())))
+            .collect();
         for &method in methods {
-            let mut per_drive: Vec<Tally> = drives.iter().map(|_| Tally::default()).collect();
+            let mut tallies: Vec<Tally> = variants.iter().map(|_| Tally::default()).collect();
             for r in 0..repeats {
-                for ((tally, world), &drive) in per_drive.iter_mut().zip(&worlds).zip(drives) {
+                for ((tally, world), &variant) in tallies.iter_mut().zip(&worlds).zip(&variants) {
                     tally.repeat(
-                        world, n, method, drive, r, repeats, seconds, scratch, progress,
+                        world, n, method, variant, r, repeats, seconds, scratch, progress,
                     )?;
                 }
             }
-            for (tally, &drive) in per_drive.into_iter().zip(drives) {
-                rows.push(tally.row(n, method, drive));
+            for (tally, &(drive, sensing)) in tallies.into_iter().zip(&variants) {
+                rows.push(tally.row(n, method, drive, sensing));
             }
         }
     }
@@ -373,7 +436,7 @@ impl Tally {
         world: &World,
         n: usize,
         method: Method,
-        drive: Drive,
+        (drive, sensing): (Drive, Sensing),
         r: usize,
         repeats: usize,
         seconds: f64,
@@ -396,18 +459,23 @@ impl Tally {
         reset_peak_memory();
         walls[2].push(full(world, method, steps, None, true)?.0);
         peaks[2] = peaks[2].max(peak_memory());
-        let path: PathBuf =
-            scratch.join(format!("bench_{n}_{}_{}.rrd", method.name(), drive.name()));
+        let path: PathBuf = scratch.join(format!(
+            "bench_{n}_{}_{}_{}.rrd",
+            method.name(),
+            drive.name(),
+            sensing.name()
+        ));
         reset_peak_memory();
         walls[3].push(full(world, method, steps, Some(&path), false)?.0);
         peaks[3] = peaks[3].max(peak_memory());
         self.bytes = Some(std::fs::metadata(&path)?.len());
         std::fs::remove_file(&path)?;
         progress(&format!(
-            "{n} robots, {}, {}, repeat {}/{repeats}: physics {:.2} s, full {:.2} s, \
+            "{n} robots, {}, {}, {}, repeat {}/{repeats}: physics {:.2} s, full {:.2} s, \
              diagnosed {:.2} s, recorded {:.2} s",
             method.name(),
             drive.name(),
+            sensing.name(),
             r + 1,
             walls[0][r],
             walls[1][r],
@@ -418,7 +486,7 @@ impl Tally {
     }
 
     /// The medians, as a table row.
-    fn row(self, robots: usize, method: Method, drive: Drive) -> Row {
+    fn row(self, robots: usize, method: Method, drive: Drive, sensing: Sensing) -> Row {
         let m = |k: usize| Measurement {
             wall: median(&self.walls[k]),
             walls: self.walls[k].clone(),
@@ -429,6 +497,7 @@ impl Tally {
             robots,
             method,
             drive,
+            sensing,
             steps: self.steps,
             simulated: self.steps as f64 * self.control_period,
             physics: m(0),
@@ -444,19 +513,20 @@ impl Tally {
 /// The results as a Markdown table.
 pub fn table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| robots | method | drive | physics RTF | full RTF | recorded RTF | full robot-steps/s | \
-         full/physics | diagnosed/full | recorded/full | B/robot/frame | \
+        "| robots | method | drive | sensing | physics RTF | full RTF | recorded RTF | \
+         full robot-steps/s | full/physics | diagnosed/full | recorded/full | B/robot/frame | \
          peak MB (phys/full/diag/rec) | game it. | eig. it. |\n\
-         |---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|\n",
+         |---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|\n",
     );
     let mb = |b: u64| b as f64 / (1024.0 * 1024.0);
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.1} | \
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.1} | \
              {:.0} / {:.0} / {:.0} / {:.0} | {:.1} | {:.0} |\n",
             r.robots,
             r.method.name(),
             r.drive.name(),
+            r.sensing.name(),
             r.rtf(&r.physics),
             r.rtf(&r.full),
             r.rtf(&r.recorded),

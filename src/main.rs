@@ -31,11 +31,6 @@ fn parse_method(s: &str) -> Result<Method, String> {
     })
 }
 
-fn parse_drive(s: &str) -> Result<gamenav::bench::Drive, String> {
-    gamenav::bench::Drive::parse(s)
-        .ok_or_else(|| format!("unknown drive {s:?}; known: holonomic, diff-drive"))
-}
-
 fn parse_noise(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(x) if x.is_finite() && (0.0..=10.0).contains(&x) => Ok(x),
@@ -247,8 +242,12 @@ struct BenchArgs {
     /// The robots' drives, measured side by side (each repeat runs every drive):
     /// `holonomic` (the swarm world's) and `diff-drive` (the same swarm with the
     /// differential drive of the *_diff_drive.ron worlds).
-    #[arg(long, value_delimiter = ',', default_value = "holonomic", value_parser = parse_drive)]
+    #[arg(long, value_delimiter = ',', default_value = "holonomic", value_parser = gamenav::bench::Drive::parse_arg)]
     drive: Vec<gamenav::bench::Drive>,
+    /// What the robots sense, side by side: `range` (everything in range, the swarm
+    /// world's), `occlusion` (line of sight, obstacles hide), `occlusion-robots` (robots too).
+    #[arg(long, value_delimiter = ',', default_value = "range", value_parser = gamenav::bench::Sensing::parse_arg)]
+    sensing: Vec<gamenav::bench::Sensing>,
     /// Where the recordings are written while measuring (deleted afterwards).
     #[arg(long, default_value = "recordings", value_name = "DIR")]
     scratch: PathBuf,
@@ -713,6 +712,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
         repeats,
         method,
         drive,
+        sensing,
         scratch,
         world_text,
     } = args;
@@ -732,6 +732,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
         &robots,
         &method,
         &drive,
+        &sensing,
         seconds,
         repeats as usize,
         &scratch,
