@@ -374,6 +374,39 @@ pub fn observe_into(
     }
 }
 
+/// Perturbs every detection of `obs` (sensed neighbour and obstacle point) in polar
+/// coordinates about the robot: its range by Gaussian noise of standard deviation
+/// `range_sd` (m, the range kept non-negative) and its bearing by `bearing_sd` (radians);
+/// each obstacle's shape moves with its point. Neighbours first, then obstacles, two draws
+/// each.
+pub fn add_detection_noise(
+    obs: &mut Observation,
+    range_sd: f64,
+    bearing_sd: f64,
+    rng: &mut impl rand::Rng,
+) {
+    use rand_distr::{Distribution, StandardNormal};
+    let p = obs.position;
+    let mut perturb = |q: Vec2| -> Vec2 {
+        let dr: f64 = StandardNormal.sample(rng);
+        let db: f64 = StandardNormal.sample(rng);
+        let d = q - p;
+        let r = (d.norm() + dr * range_sd).max(0.0);
+        let b = d.y.atan2(d.x) + db * bearing_sd;
+        p + Vec2::new(b.cos(), b.sin()) * r
+    };
+    for q in obs.neighbours.iter_mut() {
+        *q = perturb(*q);
+    }
+    for (k, q) in obs.obstacles.iter_mut().enumerate() {
+        let moved = perturb(*q);
+        if let Some(shape) = obs.obstacle_shapes.get_mut(k) {
+            *shape = shape.translated(moved - *q);
+        }
+        *q = moved;
+    }
+}
+
 /// Perturbs every sensed position of `obs` by Gaussian noise whose standard deviation, per
 /// axis, is `noise` times the sensed distance; each sensed obstacle's shape moves with its
 /// point; each sensed neighbour velocity gets Gaussian noise of `noise` times its speed per

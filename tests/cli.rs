@@ -249,6 +249,8 @@ fn bench_reports_every_size_and_cleans_up() {
             "1",
             "--drive",
             "holonomic,diff-drive",
+            "--sensing",
+            "range,occlusion-robots",
             "--scratch",
             scratch.to_str().unwrap(),
         ],
@@ -265,21 +267,23 @@ fn bench_reports_every_size_and_cleans_up() {
         .filter(|l| l.starts_with("| 20 ") || l.starts_with("| 120 "))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
-    // Each size with each drive, side by side.
-    assert_eq!(rows.len(), 4, "{text}");
-    let drives: Vec<&str> = rows.iter().map(|r| r[3]).collect();
-    assert_eq!(
-        drives,
-        ["holonomic", "diff-drive", "holonomic", "diff-drive"],
-        "{text}"
-    );
+    // Each size with each drive and each sensing, side by side.
+    assert_eq!(rows.len(), 8, "{text}");
+    let variants: Vec<(&str, &str)> = rows.iter().map(|r| (r[3], r[4])).collect();
+    let one_size = [
+        ("holonomic", "range"),
+        ("holonomic", "occlusion-robots"),
+        ("diff-drive", "range"),
+        ("diff-drive", "occlusion-robots"),
+    ];
+    assert_eq!(variants, [one_size, one_size].concat(), "{text}");
     for row in &rows {
         // physics, full and recorded real-time factors, and bytes per robot per frame.
-        for col in [4, 5, 6, 10] {
+        for col in [5, 6, 7, 11] {
             let x: f64 = row[col].parse().unwrap_or_else(|_| panic!("{row:?}"));
             assert!(x.is_finite() && x > 0.0, "{row:?}");
         }
-        let ratio: f64 = row[8].parse().unwrap();
+        let ratio: f64 = row[9].parse().unwrap();
         assert!(ratio.is_finite() && ratio > 0.0, "{row:?}");
     }
     assert_eq!(

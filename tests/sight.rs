@@ -208,3 +208,154 @@ fn runs_with_occlusion_keep_their_invariants_and_are_deterministic() {
         assert_ne!(run(&original).0, a, "{name}: occlusion changed nothing");
     }
 }
+
+/// obstacle_field.ron with `sensor` replaced by `sensor` (its 12 robots in a 4 x 3 grid
+/// 1.5 m apart: each senses several others).
+fn field_with(sensor: &str) -> World {
+    let path = common::root().join("worlds/obstacle_field.ron");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let i = text.rfind(')').unwrap();
+    let text = format!("{}    sensor: {sensor},\n{}", &text[..i], &text[i..]);
+    world::parse(&text, &path).unwrap()
+}
+
+#[test]
+fn dropout_misses_neighbours_at_its_rate_reproducibly() {
+    let count = |w: World| {
+        let mut sim = Simulation::builder(w).steps(200).build().unwrap();
+        let (mut seen, mut in_range) = (0usize, 0usize);
+        let mut rows = Vec::new();
+        while sim.end().is_none() {
+            let n = sim.positions().len();
+            let r: Vec<usize> = (0..n).map(|i| sim.frame().neighbours.of(i).len()).collect();
+            for (i, &k) in r.iter().enumerate() {
+                let o = sim.observation(i);
+                assert!(o.neighbours.len() <= k);
+                seen += o.neighbours.len();
+                in_range += k;
+                rows.push(o.neighbours);
+            }
+            sim.step().unwrap();
+        }
+        (seen as f64 / in_range as f64, in_range, rows)
+    };
+    let (all, n, _) = count(field_with("(dropout: 0.0)"));
+    assert_eq!(all, 1.0);
+    let (kept, m, a) = count(field_with("(dropout: 0.3)"));
+    assert!(m > 1000, "{m}");
+    // 0.7 kept, within 5 standard deviations of the binomial.
+    let sd = (0.3 * 0.7 / m as f64).sqrt();
+    assert!(
+        (kept - 0.7).abs() < 5.0 * sd + 0.01,
+        "kept {kept} of {m} (n {n})"
+    );
+    let (_, _, b) = count(field_with("(dropout: 0.3)"));
+    assert_eq!(a, b, "dropout draws are not reproducible");
+}
+
+#[test]
+fn latency_senses_the_neighbours_where_they_were() {
+    let w = field_with("(latency: 3)");
+    let mut sim = Simulation::builder(w).build().unwrap();
+    let mut history: Vec<Vec<Vec2>> = Vec::new();
+    for step in 0..30u64 {
+        history.push(sim.positions().to_vec());
+        let o = sim.observation(5);
+        // Its own position is current; its neighbours are where they were 3 steps ago (or
+        // at the start, before 3 steps).
+        assert_eq!(o.position, sim.positions()[5]);
+        let then = &history[step.saturating_sub(3) as usize];
+        for q in &o.neighbours {
+            assert!(
+                then.iter().any(|p| p == q),
+                "step {step}: {q:?} not a position of then"
+            );
+        }
+        if step >= 4 {
+            let now = sim.positions();
+            assert!(
+                o.neighbours.iter().all(|q| !now.contains(q)),
+                "step {step}: a neighbour sensed where it is now"
+            );
+        }
+        sim.step().unwrap();
+    }
+}
+
+#[test]
+fn range_and_bearing_noise_have_their_standard_deviations() {
+    let w = field_with("(range_noise: 0.1, bearing_noise_deg: 2.0)");
+    let mut sim = Simulation::builder(w).build().unwrap();
+    let (mut dr, mut db) = (Vec::new(), Vec::new());
+    for _ in 0..40 {
+        let n = sim.positions().len();
+        for i in 0..n {
+            let o = sim.observation(i);
+            assert_eq!(o.neighbours.len(), sim.frame().neighbours.of(i).len());
+            let p = o.position;
+            for (q, &j) in o.neighbours.iter().zip(sim.frame().neighbours.of(i)) {
+                let t = sim.positions()[j as usize] - p;
+                let d = q - p;
+                dr.push(d.norm() - t.norm());
+                let mut a = d.y.atan2(d.x) - t.y.atan2(t.x);
+                if a > std::f64::consts::PI {
+                    a -= std::f64::consts::TAU;
+                } else if a < -std::f64::consts::PI {
+                    a += std::f64::consts::TAU;
+                }
+                db.push(a.to_degrees());
+            }
+        }
+        sim.step().unwrap();
+    }
+    let sd = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64).sqrt()
+    };
+    assert!(dr.len() > 1000, "{}", dr.len());
+    assert!((sd(&dr) - 0.1).abs() < 0.01, "range sd {}", sd(&dr));
+    assert!((sd(&db) - 2.0).abs() < 0.2, "bearing sd {}", sd(&db));
+}
+
+#[test]
+fn bad_fault_values_are_refused_naming_the_field() {
+    let path = common::root().join("worlds/obstacle_field.ron");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let i = text.rfind(')').unwrap();
+    for (sensor, field) in [
+        ("(dropout: 1.0)", "sensor.dropout"),
+        ("(dropout: -0.1)", "sensor.dropout"),
+        ("(latency: 101)", "sensor.latency"),
+        ("(range_noise: -1.0)", "sensor.range_noise"),
+        ("(bearing_noise_deg: -1.0)", "sensor.bearing_noise_deg"),
+    ] {
+        let t = format!("{}    sensor: {sensor},\n{}", &text[..i], &text[i..]);
+        let e = world::parse(&t, &path).unwrap_err().to_string();
+        assert!(e.contains(field), "{sensor}: {e}");
+    }
+}
+
+#[test]
+fn every_schedule_gives_the_same_frames_with_every_sensor_option() {
+    use gamenav::sim::Schedule;
+    let sensor = "(occlusion: ObstaclesAndRobots, fov_deg: 270, dropout: 0.2, latency: 2, \
+                  range_noise: 0.05, bearing_noise_deg: 1.0)";
+    let hash = |schedule: Schedule| {
+        let mut sim = Simulation::builder(field_with(sensor))
+            .noise(0.1)
+            .steps(80)
+            .schedule(schedule)
+            .build()
+            .unwrap();
+        let mut h = gamenav::files::Fnv1a::default();
+        while sim.end().is_none() {
+            let f = sim.step().unwrap();
+            h.write_frame(f.positions, f.velocities);
+        }
+        h.0
+    };
+    let serial = hash(Schedule::Serial);
+    for s in Schedule::ALL {
+        assert_eq!(hash(s), serial, "{s:?}");
+    }
+}

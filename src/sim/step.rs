@@ -43,6 +43,11 @@ pub(super) struct Core {
     occluders: Option<crate::sight::Occluders>,
     /// Where each robot faces now, for a field of view short of the circle (else empty).
     facing: Vec<Vec2>,
+    /// With a sensor latency of k steps, the last k + 1 frames' positions, velocities and
+    /// seen graphs, oldest first (what the robots sense their neighbours from); else empty.
+    past: std::collections::VecDeque<Past>,
+    dropout_seed: u64,
+    detection_seed: u64,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.
     obstacle_index: Option<sensing::ObstacleIndex>,
     /// Velocity targets set from outside for the next step, per robot.
@@ -69,6 +74,8 @@ impl Core {
         let occluders = (world.sensor.occlusion != crate::world::schema::Occlusion::None)
             .then(|| crate::sight::Occluders::new(&world.obstacles));
         let mut core = Self {
+            dropout_seed: stream_seed(world.seed, world.instance, streams::DROPOUT),
+            detection_seed: stream_seed(world.seed, world.instance, streams::DETECTION),
             noise_seed: stream_seed(world.seed, world.instance, streams::NOISE),
             controller_seed: stream_seed(world.seed, world.instance, streams::CONTROLLER),
             velocities: Arc::new(physics.velocities()),
@@ -87,6 +94,7 @@ impl Core {
             neighbours,
             occluders,
             facing: Vec::new(),
+            past: Default::default(),
             obstacle_index,
             team_observations: Vec::new(),
         };
@@ -97,20 +105,61 @@ impl Core {
     /// What each robot sees at the current snapshot ([`Core::seen`], [`Core::facing`]): the
     /// neighbours in range themselves when the sensor sees everything in range.
     fn update_sight(&mut self) {
-        if self.world.sensor.sees_everything() {
-            self.seen = self.neighbours.clone();
-            return;
-        }
-        self.facing = if self.world.sensor.fov >= std::f64::consts::TAU {
-            vec![Vec2::zeros(); self.positions.len()]
+        let sensor = self.world.sensor;
+        self.seen = if sensor.sees_everything() {
+            self.neighbours.clone()
         } else {
-            let (goal, _) = self.goal_now();
-            let goals = self.world.goal.per_robot();
-            crate::sight::facing(&self.positions, &self.velocities, &self.headings, &|i| {
-                goals.map_or(goal, |g| g[i])
-            })
+            let visible = if sensor.limits_view() {
+                self.facing = if sensor.fov >= std::f64::consts::TAU {
+                    vec![Vec2::zeros(); self.positions.len()]
+                } else {
+                    let (goal, _) = self.goal_now();
+                    let goals = self.world.goal.per_robot();
+                    crate::sight::facing(&self.positions, &self.velocities, &self.headings, &|i| {
+                        goals.map_or(goal, |g| g[i])
+                    })
+                };
+                Arc::new(self.sight().visible())
+            } else {
+                self.neighbours.clone()
+            };
+            if sensor.dropout > 0.0 {
+                // Each robot's own draws at this step, one per neighbour it would sense.
+                let (seed, step) = (self.dropout_seed, self.step);
+                Arc::new(sensing::Neighbours::from_rows((0..visible.len()).map(
+                    |i| {
+                        let mut rng = step_rng(seed, step, i);
+                        visible
+                            .of(i)
+                            .iter()
+                            .copied()
+                            .filter(move |_| rand::Rng::random::<f64>(&mut rng) >= sensor.dropout)
+                            .collect::<Vec<u32>>()
+                            .into_iter()
+                    },
+                )))
+            } else {
+                visible
+            }
         };
-        self.seen = Arc::new(self.sight().visible());
+        if sensor.latency > 0 {
+            self.past.push_back(Past {
+                positions: self.positions.clone(),
+                velocities: self.velocities.clone(),
+                seen: self.seen.clone(),
+            });
+            while self.past.len() > sensor.latency as usize + 1 {
+                self.past.pop_front();
+            }
+        }
+    }
+
+    /// The graph the robots decide on at the current snapshot: what they see now, or with
+    /// a latency what they saw then.
+    fn decision_graph(&self) -> Arc<sensing::Neighbours> {
+        self.past
+            .front()
+            .map_or_else(|| self.seen.clone(), |p| p.seen.clone())
     }
 
     /// Line of sight at the current snapshot (when the sensor does not see everything).
@@ -228,7 +277,7 @@ impl Core {
             self.world.sensor.range,
             schedule,
         ));
-        let sensed = self.seen.clone();
+        let sensed = self.decision_graph();
         self.update_sight();
         // Measured and shown by the schedule.
         Ok(self.packet(decisions, contacts, sensed))
@@ -307,8 +356,13 @@ impl Core {
             positions: &self.positions,
             velocities: &self.velocities,
             headings: &self.headings,
-            neighbours: &self.seen,
-            sight: (!self.world.sensor.sees_everything()).then(|| self.sight()),
+            neighbours: self.past.front().map_or(&self.seen, |p| &p.seen),
+            late: self
+                .past
+                .front()
+                .map(|p| (p.positions.as_slice(), p.velocities.as_slice())),
+            sight: self.world.sensor.limits_view().then(|| self.sight()),
+            detection_seed: self.detection_seed,
             obstacle_index: self.obstacle_index.as_ref(),
             goal,
             step: self.step,
@@ -320,7 +374,7 @@ impl Core {
 
     /// The initial frame's packet, to be shown.
     pub(super) fn first_packet(&self) -> Packet {
-        self.packet(Vec::new(), Default::default(), self.seen.clone())
+        self.packet(Vec::new(), Default::default(), self.decision_graph())
     }
 
     /// The current frame, with the decisions and contacts that led to it and the sensing
@@ -371,6 +425,13 @@ impl Core {
     }
 }
 
+/// One past frame a latent sensor reads its neighbours from.
+struct Past {
+    positions: Arc<Vec<Vec2>>,
+    velocities: Arc<Vec<Vec2>>,
+    seen: Arc<sensing::Neighbours>,
+}
+
 /// The snapshot the robots sense at one step (shared by the threads deciding).
 struct View<'a> {
     world: &'a World,
@@ -378,8 +439,11 @@ struct View<'a> {
     velocities: &'a [Vec2],
     headings: &'a [f64],
     neighbours: &'a sensing::Neighbours,
-    /// Line of sight, when the sensor does not see everything in range.
+    /// With a sensor latency, the positions and velocities the neighbours are sensed at.
+    late: Option<(&'a [Vec2], &'a [Vec2])>,
+    /// Line of sight, when it or the field of view hides anything.
     sight: Option<crate::sight::Sight<'a>>,
+    detection_seed: u64,
     obstacle_index: Option<&'a sensing::ObstacleIndex>,
     goal: Vec2,
     step: u64,
@@ -406,6 +470,16 @@ impl View<'_> {
         );
         obs.heading = self.headings.get(i).copied();
         obs.step = self.step;
+        if let Some((positions, velocities)) = self.late {
+            // The neighbours where they were `latency` steps ago (the robots seen then).
+            let row = self.neighbours.of(i);
+            obs.neighbours.clear();
+            obs.neighbours
+                .extend(row.iter().map(|&j| positions[j as usize]));
+            obs.neighbour_velocities.clear();
+            obs.neighbour_velocities
+                .extend(row.iter().map(|&j| velocities[j as usize]));
+        }
         if let Some(sight) = &self.sight {
             // Only the obstacle points in view and in sight (the neighbours were chosen
             // so already): a point is its own obstacle's nearest, which cannot hide it.
@@ -426,6 +500,15 @@ impl View<'_> {
                 obs,
                 self.noise,
                 &mut step_rng(self.noise_seed, self.step, i),
+            );
+        }
+        let sensor = &self.world.sensor;
+        if sensor.detection_noise() {
+            sensing::add_detection_noise(
+                obs,
+                sensor.range_noise,
+                sensor.bearing_noise,
+                &mut step_rng(self.detection_seed, self.step, i),
             );
         }
     }

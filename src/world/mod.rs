@@ -156,13 +156,30 @@ pub struct Sensor {
     /// Field of view, radians, centred on where the robot faces (`sensor.fov_deg`; 2 pi:
     /// every direction).
     pub fov: f64,
+    /// Probability of missing a neighbour at a step (`sensor.dropout`).
+    pub dropout: f64,
+    /// Control steps by which the neighbours are sensed late (`sensor.latency`).
+    pub latency: u64,
+    /// Standard deviations of each detection's range, m, and bearing, radians.
+    pub range_noise: f64,
+    pub bearing_noise: f64,
 }
 
 impl Sensor {
     /// Whether the robots sense everything within range (no occlusion, a full field of
     /// view): the paper's model.
     pub fn sees_everything(&self) -> bool {
-        self.occlusion == schema::Occlusion::None && self.fov >= std::f64::consts::TAU
+        !self.limits_view() && self.dropout == 0.0
+    }
+
+    /// Whether the line of sight or the field of view hides anything in range.
+    pub fn limits_view(&self) -> bool {
+        self.occlusion != schema::Occlusion::None || self.fov < std::f64::consts::TAU
+    }
+
+    /// Whether detections get range or bearing noise.
+    pub fn detection_noise(&self) -> bool {
+        self.range_noise > 0.0 || self.bearing_noise > 0.0
     }
 }
 
@@ -256,6 +273,10 @@ pub mod streams {
     pub const INSTANCE: u64 = 1;
     pub const NOISE: u64 = 2;
     pub const CONTROLLER: u64 = 3;
+    /// The sensor's dropout draws (`sensor.dropout`).
+    pub const DROPOUT: u64 = 4;
+    /// The sensor's range and bearing noise (`sensor.range_noise`, `bearing_noise_deg`).
+    pub const DETECTION: u64 = 5;
 }
 
 /// Reads, parses and validates the world file at `path`.
@@ -603,6 +624,17 @@ impl World {
             self.sensor.occlusion,
             crate::text::fmt_num(self.sensor.fov.to_degrees())
         );
+        let f = &self.sensor;
+        if f.dropout > 0.0 || f.latency > 0 || f.detection_noise() {
+            let _ = writeln!(
+                s,
+                "  sensor faults: dropout {}, latency {} steps, range noise {} m, bearing noise {} deg",
+                f.dropout,
+                f.latency,
+                f.range_noise,
+                crate::text::fmt_num(f.bearing_noise.to_degrees())
+            );
+        }
         let r = &self.randomize;
         let _ = writeln!(
             s,

@@ -61,6 +61,21 @@ pub struct SensorSpec {
     /// still, for a holonomic robot). Default 360: every direction.
     #[serde(default = "full_circle")]
     pub fov_deg: f64,
+    /// Probability that a robot misses, at a step, a neighbour it would otherwise sense
+    /// (each robot, neighbour and step its own draw). Default 0.
+    #[serde(default)]
+    pub dropout: f64,
+    /// A robot senses its neighbours as they were this many control steps ago (its own
+    /// state and the fixed obstacles are current). Default 0.
+    #[serde(default)]
+    pub latency: u64,
+    /// Standard deviation of each detection's range (neighbours and obstacle points), m.
+    /// Default 0.
+    #[serde(default)]
+    pub range_noise: f64,
+    /// Standard deviation of each detection's bearing, degrees. Default 0.
+    #[serde(default)]
+    pub bearing_noise_deg: f64,
 }
 
 fn full_circle() -> f64 {
@@ -72,6 +87,10 @@ impl Default for SensorSpec {
         Self {
             occlusion: Occlusion::None,
             fov_deg: full_circle(),
+            dropout: 0.0,
+            latency: 0,
+            range_noise: 0.0,
+            bearing_noise_deg: 0.0,
         }
     }
 }

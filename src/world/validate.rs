@@ -272,6 +272,10 @@ fn controller(
     let sensor = Sensor {
         occlusion: super::schema::Occlusion::None,
         fov: std::f64::consts::TAU,
+        dropout: 0.0,
+        latency: 0,
+        range_noise: 0.0,
+        bearing_noise: 0.0,
         range: positive("controller.sensing_distance", c.sensing_distance)?,
     };
     if sensor.range <= game.ideal_distance {
@@ -574,7 +578,10 @@ pub(super) fn per_robot_by_rule(rule: GoalRule, start: &[Vec2]) -> Check<Goal> {
     Ok(Goal::PerRobot { goals, rule })
 }
 
-/// The sensor's line of sight and field of view (`sensor`), beside its range.
+/// Most control steps of `sensor.latency` (the steps a run keeps of its past).
+pub const MAX_LATENCY: u64 = 100;
+
+/// The sensor's line of sight, field of view and faults (`sensor`), beside its range.
 fn sensing(spec: &super::schema::SensorSpec, range: Sensor) -> Check<Sensor> {
     let fov = spec.fov_deg;
     if !(fov.is_finite() && fov > 0.0 && fov <= 360.0) {
@@ -586,7 +593,28 @@ fn sensing(spec: &super::schema::SensorSpec, range: Sensor) -> Check<Sensor> {
             ),
         );
     }
+    if !(spec.dropout.is_finite() && (0.0..1.0).contains(&spec.dropout)) {
+        return bad(
+            "sensor.dropout",
+            format!(
+                "must be a probability from 0 up to (not including) 1, got {}",
+                crate::text::fmt_err(spec.dropout)
+            ),
+        );
+    }
+    if spec.latency > MAX_LATENCY {
+        return bad(
+            "sensor.latency",
+            format!("at most {MAX_LATENCY} control steps, got {}", spec.latency),
+        );
+    }
+    non_negative("sensor.range_noise", spec.range_noise)?;
+    non_negative("sensor.bearing_noise_deg", spec.bearing_noise_deg)?;
     Ok(Sensor {
+        dropout: spec.dropout,
+        latency: spec.latency,
+        range_noise: spec.range_noise,
+        bearing_noise: spec.bearing_noise_deg.to_radians(),
         occlusion: spec.occlusion,
         fov: if fov == 360.0 {
             std::f64::consts::TAU
