@@ -153,11 +153,18 @@ pub enum Sensing {
     Range,
     Occlusion,
     OcclusionRobots,
+    /// A 64-beam LiDAR over 360 degrees, its range the sensing distance.
+    Lidar,
 }
 
 impl Sensing {
     /// Every sensing variant, in the table's order.
-    pub const ALL: [Sensing; 3] = [Sensing::Range, Sensing::Occlusion, Sensing::OcclusionRobots];
+    pub const ALL: [Sensing; 4] = [
+        Sensing::Range,
+        Sensing::Occlusion,
+        Sensing::OcclusionRobots,
+        Sensing::Lidar,
+    ];
 
     /// The name on the command line and in the table.
     pub fn name(self) -> &'static str {
@@ -165,6 +172,7 @@ impl Sensing {
             Sensing::Range => "range",
             Sensing::Occlusion => "occlusion",
             Sensing::OcclusionRobots => "occlusion-robots",
+            Sensing::Lidar => "lidar",
         }
     }
 
@@ -176,18 +184,28 @@ impl Sensing {
     /// [`Sensing::parse`] with the command line's error.
     pub fn parse_arg(name: &str) -> Result<Sensing, String> {
         Self::parse(name).ok_or_else(|| {
-            format!("unknown sensing {name:?}; known: range, occlusion, occlusion-robots")
+            format!("unknown sensing {name:?}; known: range, occlusion, occlusion-robots, lidar")
         })
     }
 
-    /// `world` with this sensing: `occlusion: None`, `Obstacles` or `ObstaclesAndRobots`.
+    /// `world` with this sensing: `occlusion: None`, `Obstacles` or `ObstaclesAndRobots`, or
+    /// a 64-beam LiDAR of the sensing distance's range (obstacles read from its scan).
     pub fn apply(self, mut world: World) -> World {
         use crate::world::schema::Occlusion;
         world.sensor.occlusion = match self {
-            Sensing::Range => Occlusion::None,
+            Sensing::Range | Sensing::Lidar => Occlusion::None,
             Sensing::Occlusion => Occlusion::Obstacles,
             Sensing::OcclusionRobots => Occlusion::ObstaclesAndRobots,
         };
+        if self == Sensing::Lidar {
+            world.sensor.lidar = Some(crate::world::Lidar {
+                rays: 64,
+                range: world.sensor.range,
+                fov: std::f64::consts::TAU,
+                noise: 0.0,
+                points: 16,
+            });
+        }
         world
     }
 }

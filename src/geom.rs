@@ -225,6 +225,34 @@ impl Shape {
         v
     }
 
+    /// Where a ray from `a` along `dir` first meets the shape, as a multiple of `dir` up to
+    /// `max` (parry's ray cast, solid: 0 from inside), or `None`.
+    pub fn cast(&self, a: Vec2, dir: Vec2, max: f64) -> Option<f64> {
+        use parry::query::{Ray, RayCast};
+        match self.parry() {
+            Parry::Posed(shape, origin, angle) => {
+                let ray = Ray::new(pv(to_frame(a - origin, angle)), pv(to_frame(dir, angle)));
+                match &shape {
+                    Local::Ball(s) => s.cast_local_ray(&ray, max, true),
+                    Local::Cuboid(s) => s.cast_local_ray(&ray, max, true),
+                    Local::Capsule(s) => s.cast_local_ray(&ray, max, true),
+                }
+            }
+            Parry::Polygon(points) => {
+                let ray = Ray::new(pv(a), pv(dir));
+                (0..points.len())
+                    .filter_map(|k| {
+                        parry::shape::Segment::new(
+                            pv(points[k]),
+                            pv(points[(k + 1) % points.len()]),
+                        )
+                        .cast_local_ray(&ray, max, true)
+                    })
+                    .min_by(f64::total_cmp)
+            }
+        }
+    }
+
     /// Whether the segment from `a` to `b` passes through the shape before reaching `b`
     /// (parry's ray cast, solid: a segment starting inside is blocked).
     pub fn blocks(&self, a: Vec2, b: Vec2) -> bool {

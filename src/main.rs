@@ -245,7 +245,7 @@ struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_value = "holonomic", value_parser = gamenav::bench::Drive::parse_arg)]
     drive: Vec<gamenav::bench::Drive>,
     /// What the robots sense, side by side: `range` (everything in range, the swarm
-    /// world's), `occlusion` (line of sight, obstacles hide), `occlusion-robots` (robots too).
+    /// world's), `occlusion` (obstacles hide), `occlusion-robots` (robots too), `lidar`.
     #[arg(long, value_delimiter = ',', default_value = "range", value_parser = gamenav::bench::Sensing::parse_arg)]
     sensing: Vec<gamenav::bench::Sensing>,
     /// Where the recordings are written while measuring (deleted afterwards).

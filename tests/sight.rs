@@ -339,7 +339,8 @@ fn bad_fault_values_are_refused_naming_the_field() {
 fn every_schedule_gives_the_same_frames_with_every_sensor_option() {
     use gamenav::sim::Schedule;
     let sensor = "(occlusion: ObstaclesAndRobots, fov_deg: 270, dropout: 0.2, latency: 2, \
-                  range_noise: 0.05, bearing_noise_deg: 1.0)";
+                  range_noise: 0.05, bearing_noise_deg: 1.0, \
+                  lidar: (rays: 32, range: 4.0, noise: 0.01, points: 8))";
     let hash = |schedule: Schedule| {
         let mut sim = Simulation::builder(field_with(sensor))
             .noise(0.1)
@@ -358,4 +359,180 @@ fn every_schedule_gives_the_same_frames_with_every_sensor_option() {
     for s in Schedule::ALL {
         assert_eq!(hash(s), serial, "{s:?}");
     }
+}
+
+/// One robot at the origin heading for (10, 0) (so facing +x), a wall whose face is at
+/// x = 1.9, another robot at (0, 1.5), and `sensor`.
+fn lidar_world(sensor: &str, dir: &std::path::Path) -> World {
+    let text = format!(
+        r#"World(
+    simulation: (physics_dt: 0.02, control_period: 0.1, max_steps: 50, stop_at_goal: false),
+    team: (start: Positions([(0.0, 0.0), (0.0, 1.5)]), radius: 0.25, mass: 5.0, max_speed: 1.0,
+           max_acceleration: 3.0),
+    goal: PerRobot([(10.0, 0.0), (10.0, 1.5)]),
+    reach_threshold: 0.5,
+    obstacles: [Wall(points: [(2.0, -5.0), (2.0, 5.0)], thickness: 0.2)],
+    controller: (alpha: 0.1, beta1: 1.0, beta2: 2.0, beta3: 0.1, ideal_distance: 1.5, tau: 0.6,
+                 sensing_distance: 3.5),
+    sensor: {sensor},
+)"#
+    );
+    let path = dir.join("lidar.ron");
+    std::fs::write(&path, text).unwrap();
+    world::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_lidar_scan_measures_the_ranges_to_walls_and_robots() {
+    let dir = common::tempdir().unwrap();
+    let w = lidar_world("(lidar: (rays: 8, range: 5.0, points: 8))", dir.path());
+    let o = observation(w, 0);
+    assert_eq!(o.scan.len(), 8);
+    assert!(o.scan_start.abs() < 1e-12, "{}", o.scan_start);
+    assert!((o.scan_step - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+    let diag = 1.9 / std::f64::consts::FRAC_PI_4.cos();
+    let expect = [
+        1.9,
+        diag,
+        1.25, // the other robot, 1.5 m up, radius 0.25
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::INFINITY,
+        diag,
+    ];
+    for (k, (r, e)) in o.scan.iter().zip(expect).enumerate() {
+        assert!(
+            (r == &e) || (r - e).abs() < 1e-9,
+            "beam {k}: {r} against {e} ({:?})",
+            o.scan
+        );
+    }
+    // The obstacles are the scan's wall returns (one per sector of one beam), not the robot.
+    assert_eq!(o.obstacles.len(), 3, "{:?}", o.obstacles);
+    assert!(
+        o.obstacles.iter().all(|q| (q.x - 1.9).abs() < 1e-9),
+        "{:?}",
+        o.obstacles
+    );
+    assert_eq!(o.obstacle_shapes.len(), 3);
+    // The neighbour is still sensed as a detection.
+    assert_eq!(o.neighbours, vec![Vec2::new(0.0, 1.5)]);
+    // Fewer sectors: the nearest return of each (beam 0 in the first half, nothing but beams
+    // 7's wall in the second: two points).
+    let w = lidar_world("(lidar: (rays: 8, range: 5.0, points: 2))", dir.path());
+    let o = observation(w, 0);
+    assert_eq!(o.obstacles.len(), 2, "{:?}", o.obstacles);
+    assert!((o.obstacles[0] - Vec2::new(1.9, 0.0)).norm() < 1e-9);
+}
+
+#[test]
+fn a_narrow_lidar_looks_ahead_and_its_noise_is_reproducible() {
+    let dir = common::tempdir().unwrap();
+    let w = lidar_world(
+        "(lidar: (rays: 5, range: 5.0, fov_deg: 40, points: 5))",
+        dir.path(),
+    );
+    let o = observation(w, 0);
+    // Beams at -16, -8, 0, 8, 16 degrees: all meet the wall.
+    assert!(
+        (o.scan_start + 16f64.to_radians()).abs() < 1e-12,
+        "{}",
+        o.scan_start
+    );
+    for (k, r) in o.scan.iter().enumerate() {
+        let a = o.scan_start + o.scan_step * k as f64;
+        assert!((r - 1.9 / a.cos()).abs() < 1e-9, "beam {k}: {r}");
+    }
+    let noisy = "(lidar: (rays: 64, range: 5.0, noise: 0.02))";
+    let a = observation(lidar_world(noisy, dir.path()), 0);
+    let b = observation(lidar_world(noisy, dir.path()), 0);
+    let exact = observation(
+        lidar_world("(lidar: (rays: 64, range: 5.0))", dir.path()),
+        0,
+    );
+    assert_eq!(a.scan, b.scan);
+    let diffs: Vec<f64> = a
+        .scan
+        .iter()
+        .zip(&exact.scan)
+        .filter(|(x, _)| x.is_finite())
+        .map(|(x, y)| x - y)
+        .collect();
+    assert!(diffs.len() > 20 && diffs.iter().any(|d| *d != 0.0));
+    assert!(diffs.iter().all(|d| d.abs() < 0.02 * 6.0), "{diffs:?}");
+}
+
+#[test]
+fn bad_lidars_are_refused_naming_the_field() {
+    let dir = common::tempdir().unwrap();
+    for (sensor, field) in [
+        ("(lidar: (rays: 8, range: 0.0))", "sensor.lidar.range"),
+        ("(lidar: (rays: 8, fov_deg: 400))", "sensor.lidar.fov_deg"),
+        ("(lidar: (rays: 8, points: 9))", "sensor.lidar.points"),
+        ("(lidar: (rays: 5000))", "sensor.lidar.rays"),
+        ("(lidar: (rays: 8, noise: -1.0))", "sensor.lidar.noise"),
+    ] {
+        let text = std::fs::read_to_string(common::root().join("worlds/doorway.ron"))
+            .unwrap()
+            .replace(
+                "sensor: (occlusion: None, fov_deg: 360)",
+                &format!("sensor: {sensor}"),
+            );
+        let path = dir.path().join("bad.ron");
+        std::fs::write(&path, text).unwrap();
+        let e = world::load(&path).unwrap_err().to_string();
+        assert!(e.contains(field), "{sensor}: {e}");
+    }
+}
+
+#[test]
+fn room_map_with_a_lidar_runs_and_records_its_scans() {
+    let dir = common::tempdir().unwrap();
+    let path = common::root().join("worlds/room_map.ron");
+    let text = std::fs::read_to_string(&path).unwrap().replace(
+        "sensor: (occlusion: None, fov_deg: 360)",
+        "sensor: (lidar: (rays: 64, range: 4.0))",
+    );
+    let w = world::parse(&text, &path).unwrap();
+    let rrd = dir.path().join("lidar.rrd");
+    let mut rec = gamenav::record::Recorder::create(
+        &rrd,
+        &w,
+        &gamenav::record::RecordOptions::for_team(w.robot_count()),
+    )
+    .unwrap();
+    let mut summary = gamenav::summary::Summary::default();
+    Simulation::builder(w)
+        .observer(&mut summary)
+        .observer(&mut rec)
+        .steps(120)
+        .run()
+        .unwrap()
+        .ok()
+        .unwrap();
+    drop(rec);
+    assert!(summary.stats.steps > 0);
+    let Some(tools) = common::rerun_tools() else {
+        return;
+    };
+    tools.verify(&rrd);
+    let counted = tools.python(
+        r#"
+import sys
+from rerun.experimental import RrdReader
+frames = 0
+for chunk in RrdReader(sys.argv[1]).stream():
+    if chunk.entity_path == "/world/lidar" and not chunk.is_static:
+        frames += chunk.to_record_batch().num_rows
+print(frames)
+"#,
+        [&rrd],
+    );
+    let frames: u64 = counted.trim().parse().unwrap();
+    assert_eq!(
+        frames,
+        summary.stats.steps + 1,
+        "one scan drawing per frame"
+    );
 }

@@ -17,7 +17,9 @@ use crate::arrays::array;
 /// - `neighbours`, `neighbour_velocities` (M, K, 2) and `neighbour_mask` (M, K) bool;
 /// - `obstacles` (M, L, 2), each sensed obstacle's nearest boundary point, and
 ///   `obstacle_mask` (M, L);
-/// - `step` (int) and `sensing_range` (float).
+/// - `step` (int) and `sensing_range` (float);
+/// - with a LiDAR, `scan` (M, rays): each beam's range (inf: no return), `scan_start` (M,):
+///   the first beam's direction, radians, and `scan_step` (float) between beams.
 pub fn team_arrays<'py>(py: Python<'py>, obs: &[Observation]) -> PyResult<Bound<'py, PyDict>> {
     let m = obs.len();
     let k = obs.iter().map(|o| o.neighbours.len()).max().unwrap_or(0);
@@ -73,6 +75,20 @@ pub fn team_arrays<'py>(py: Python<'py>, obs: &[Observation]) -> PyResult<Bound<
     d.set_item("neighbour_mask", mask(|o| o.neighbours.len(), k)?)?;
     d.set_item("obstacles", padded(|o| &o.obstacles, l)?)?;
     d.set_item("obstacle_mask", mask(|o| o.obstacles.len(), l)?)?;
+    // A LiDAR's scans: (M, rays) ranges (inf: no return), each row's first beam angle.
+    let rays = obs.iter().map(|o| o.scan.len()).max().unwrap_or(0);
+    if rays > 0 {
+        let ranges: Vec<f64> = obs
+            .iter()
+            .flat_map(|o| (0..rays).map(move |k| o.scan.get(k).copied().unwrap_or(f64::INFINITY)))
+            .collect();
+        d.set_item("scan", array(py, ranges.into_iter(), &[m, rays])?)?;
+        d.set_item(
+            "scan_start",
+            array(py, obs.iter().map(|o| o.scan_start), &[m])?,
+        )?;
+        d.set_item("scan_step", obs.first().map_or(0.0, |o| o.scan_step))?;
+    }
     d.set_item("step", obs.first().map_or(0, |o| o.step))?;
     d.set_item(
         "sensing_range",

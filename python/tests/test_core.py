@@ -212,3 +212,26 @@ def test_observations_are_what_a_controller_gets():
     assert np.all(d <= w.sensing_range * 1.5)
     # Asking twice gives the same (noise is a function of seed, step and robot).
     assert np.array_equal(s.observations()["neighbours"], o["neighbours"])
+
+
+def test_a_lidar_scan_reaches_python_controllers():
+    text = (WORLDS / "room_map.ron").read_text().replace(
+        "sensor: (occlusion: None, fov_deg: 360)", "sensor: (lidar: (rays: 32, range: 4.0))")
+    w = gamenav.World.from_str(text, name=str(WORLDS / "room_map_lidar.ron"))
+    seen = []
+
+    def ctrl(obs):
+        seen.append(obs["scan"].shape)
+        assert np.all(obs["scan"][np.isfinite(obs["scan"])] <= 4.0)
+        d = obs["goal"] - obs["position"]
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9) * 0.5
+
+    s = gamenav.Simulation(w, controller=ctrl, steps=5)
+    o = s.observations()
+    n = w.robot_count
+    assert o["scan"].shape == (n, 32) and o["scan_start"].shape == (n,)
+    assert o["scan_step"] == pytest.approx(2 * np.pi / 32)
+    # The room's walls are within 4 m of every robot: some beams return.
+    assert np.isfinite(o["scan"]).any(axis=1).all()
+    s.run()
+    assert seen == [(n, 32)] * 5

@@ -49,6 +49,15 @@ pub struct Observation {
     /// The control step this observation is made at (0 for the first decision): the
     /// robot's clock, as steps of the world's control period.
     pub step: u64,
+    /// The robot's LiDAR scan, when it has one (`sensor.lidar`): the range of each beam,
+    /// m, infinite where the beam met nothing within range; beam k points at
+    /// `scan_start + k * scan_step` radians from +x. Empty without a LiDAR. The obstacles
+    /// above are then read from it.
+    pub scan: Vec<f64>,
+    /// The first beam's direction, radians from +x.
+    pub scan_start: f64,
+    /// The angle between two beams, radians.
+    pub scan_step: f64,
 }
 
 impl Default for Observation {
@@ -66,6 +75,9 @@ impl Default for Observation {
             goal: Vec2::zeros(),
             neighbour_goals: Vec::new(),
             step: 0,
+            scan: Vec::new(),
+            scan_start: 0.0,
+            scan_step: 0.0,
         }
     }
 }

@@ -99,6 +99,25 @@ impl Recorder {
             rec.log("world/contacts", &rerun::Clear::flat())?;
             self.contacts_shown = false;
         }
+        if self.lidar && !f.scans.is_empty() {
+            // Each robot's returns, in its colour: what its LiDAR sees at this frame.
+            let (mut points, mut colors) = (Vec::new(), Vec::new());
+            for (i, scan) in f.scans.iter().enumerate() {
+                for k in 0..scan.ranges.len() {
+                    if let Some(q) = scan.point(f.positions[i], k) {
+                        points.push(p(q));
+                        colors.push(self.colors[i]);
+                    }
+                }
+            }
+            rec.log(
+                "world/lidar",
+                &rerun::Points2D::new(points)
+                    .with_radii([0.08_f32])
+                    .with_draw_order(35.0)
+                    .with_colors(colors),
+            )?;
+        }
         self.log_internals(world, f)?;
         let m = &f.metrics;
         self.scalar("metrics/cohesion/mean_pairwise_distance", m.cohesion);

@@ -61,6 +61,8 @@ pub struct RecordOptions {
     pub trail: usize,
     /// Record the game's internals.
     pub internals: bool,
+    /// Draw the robots' LiDAR scans (their returns), in worlds with a LiDAR.
+    pub lidar: bool,
     /// The run's description, stored as a recording property (for `run --reproduce`).
     pub spec: Option<RunSpec>,
     /// A live sink beside the file (a Viewer, or the standard output).
@@ -73,6 +75,7 @@ impl RecordOptions {
         Self {
             trail: default_trail(robots),
             internals: robots <= INTERNALS_MAX_ROBOTS,
+            lidar: robots <= INTERNALS_MAX_ROBOTS,
             spec: None,
             live: None,
         }
@@ -112,6 +115,8 @@ pub struct Recorder {
     internals: Option<Internals>,
     /// Contact markers are on screen (logged at the last frame; cleared at the next).
     contacts_shown: bool,
+    /// Draw the LiDAR scans.
+    lidar: bool,
     /// The constant reference lines (R, T).
     constants: (f64, f64),
     /// The robots' and the metrics' rows since they were last sent.

@@ -93,6 +93,7 @@ impl Recorder {
             history: Vec::new(),
             internals: options.internals.then(Internals::default),
             contacts_shown: false,
+            lidar: options.lidar && world.sensor.lidar.is_some(),
             constants: (world.game.ideal_distance, world.reach_threshold),
             pending: Pending::default(),
             reported: Vec::new(),

@@ -75,6 +75,9 @@ pub struct Frame<'a> {
     /// order: the previous frame's neighbours in range, of them those in its line of sight
     /// and field of view (the world's `sensor`; all of them by default).
     pub sensed: &'a sensing::Neighbours,
+    /// Every robot's LiDAR scan at this frame, noise-free (empty without a LiDAR): what
+    /// the robots decide the next step on.
+    pub scans: &'a [crate::sight::Scan],
     /// How wrong the decisions' estimates of the neighbours were, per (robot, sensed
     /// neighbour) pair, grouped by robot (empty for frame 0 and for methods that estimate
     /// nothing): see [`crate::metrics::estimation`].

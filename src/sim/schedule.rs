@@ -137,6 +137,8 @@ pub(super) struct Packet {
     pub neighbours: std::sync::Arc<sensing::Neighbours>,
     /// The sensing graph the decisions were made on (the previous frame's).
     pub sensed: std::sync::Arc<sensing::Neighbours>,
+    /// The robots' LiDAR scans at this frame (empty without a LiDAR).
+    pub scans: std::sync::Arc<Vec<crate::sight::Scan>>,
     pub decisions: Vec<Decision>,
     pub contacts: ContactReport,
 }
@@ -325,6 +327,7 @@ fn frame_of<'s>(
         eigensolver_iterations: iterations,
         neighbours: &p.neighbours,
         sensed: &p.sensed,
+        scans: &p.scans,
         estimates,
         extra,
     }

@@ -48,6 +48,9 @@ pub(super) struct Core {
     past: std::collections::VecDeque<Past>,
     dropout_seed: u64,
     detection_seed: u64,
+    lidar_seed: u64,
+    /// Every robot's LiDAR scan at the current snapshot (empty without a LiDAR).
+    scans: Arc<Vec<crate::sight::Scan>>,
     /// The obstacles by grid cell, for sensing in worlds with many obstacles.
     obstacle_index: Option<sensing::ObstacleIndex>,
     /// Velocity targets set from outside for the next step, per robot.
@@ -71,10 +74,13 @@ impl Core {
             .then(|| sensing::ObstacleIndex::new(&world.obstacles, world.sensor.range));
         let positions = Arc::new(physics.positions());
         let neighbours = Arc::new(sensing::Neighbours::new(&positions, world.sensor.range));
-        let occluders = (world.sensor.occlusion != crate::world::schema::Occlusion::None)
-            .then(|| crate::sight::Occluders::new(&world.obstacles));
+        let occluders = (world.sensor.occlusion != crate::world::schema::Occlusion::None
+            || world.sensor.lidar.is_some())
+        .then(|| crate::sight::Occluders::new(&world.obstacles));
         let mut core = Self {
             dropout_seed: stream_seed(world.seed, world.instance, streams::DROPOUT),
+            lidar_seed: stream_seed(world.seed, world.instance, streams::LIDAR),
+            scans: Default::default(),
             detection_seed: stream_seed(world.seed, world.instance, streams::DETECTION),
             noise_seed: stream_seed(world.seed, world.instance, streams::NOISE),
             controller_seed: stream_seed(world.seed, world.instance, streams::CONTROLLER),
@@ -106,19 +112,32 @@ impl Core {
     /// neighbours in range themselves when the sensor sees everything in range.
     fn update_sight(&mut self) {
         let sensor = self.world.sensor;
+        if sensor.limits_view() || sensor.lidar.is_some() {
+            self.facing = if sensor.fov >= std::f64::consts::TAU && sensor.lidar.is_none() {
+                vec![Vec2::zeros(); self.positions.len()]
+            } else {
+                let (goal, _) = self.goal_now();
+                let goals = self.world.goal.per_robot();
+                crate::sight::facing(&self.positions, &self.velocities, &self.headings, &|i| {
+                    goals.map_or(goal, |g| g[i])
+                })
+            };
+        }
+        if let Some(lidar) = &sensor.lidar {
+            // The robots a beam may meet: those within its range (and a radius) of the robot.
+            let near =
+                sensing::Neighbours::new(&self.positions, lidar.range + self.world.team.radius);
+            let sight = self.sight();
+            self.scans = Arc::new(
+                (0..self.positions.len())
+                    .map(|i| sight.scan(i, lidar, near.of(i)))
+                    .collect(),
+            );
+        }
         self.seen = if sensor.sees_everything() {
             self.neighbours.clone()
         } else {
             let visible = if sensor.limits_view() {
-                self.facing = if sensor.fov >= std::f64::consts::TAU {
-                    vec![Vec2::zeros(); self.positions.len()]
-                } else {
-                    let (goal, _) = self.goal_now();
-                    let goals = self.world.goal.per_robot();
-                    crate::sight::facing(&self.positions, &self.velocities, &self.headings, &|i| {
-                        goals.map_or(goal, |g| g[i])
-                    })
-                };
                 Arc::new(self.sight().visible())
             } else {
                 self.neighbours.clone()
@@ -363,6 +382,8 @@ impl Core {
                 .map(|p| (p.positions.as_slice(), p.velocities.as_slice())),
             sight: self.world.sensor.limits_view().then(|| self.sight()),
             detection_seed: self.detection_seed,
+            scans: &self.scans,
+            lidar_seed: self.lidar_seed,
             obstacle_index: self.obstacle_index.as_ref(),
             goal,
             step: self.step,
@@ -397,6 +418,7 @@ impl Core {
             wheels: self.wheels.clone(),
             neighbours: self.neighbours.clone(),
             sensed,
+            scans: self.scans.clone(),
             decisions,
             contacts,
         }
@@ -444,6 +466,9 @@ struct View<'a> {
     /// Line of sight, when it or the field of view hides anything.
     sight: Option<crate::sight::Sight<'a>>,
     detection_seed: u64,
+    /// The robots' scans, with a LiDAR (else empty).
+    scans: &'a [crate::sight::Scan],
+    lidar_seed: u64,
     obstacle_index: Option<&'a sensing::ObstacleIndex>,
     goal: Vec2,
     step: u64,
@@ -480,7 +505,30 @@ impl View<'_> {
             obs.neighbour_velocities
                 .extend(row.iter().map(|&j| velocities[j as usize]));
         }
-        if let Some(sight) = &self.sight {
+        if let (Some(lidar), Some(scan)) = (&w.sensor.lidar, self.scans.get(i)) {
+            // The obstacles as the scan shows them: each sector's nearest obstacle return,
+            // with the shape it came from (for ORCA); the beams' ranges with their noise.
+            obs.scan.clear();
+            obs.scan.extend_from_slice(&scan.ranges);
+            if lidar.noise > 0.0 {
+                use rand_distr::{Distribution, StandardNormal};
+                let mut rng = step_rng(self.lidar_seed, self.step, i);
+                for r in obs.scan.iter_mut() {
+                    let e: f64 = StandardNormal.sample(&mut rng);
+                    if r.is_finite() {
+                        *r = (*r + e * lidar.noise).max(0.0);
+                    }
+                }
+            }
+            obs.scan_start = scan.start;
+            obs.scan_step = scan.step;
+            obs.obstacles.clear();
+            obs.obstacle_shapes.clear();
+            for (q, o) in scan.obstacle_points(obs.position, &obs.scan, lidar.points) {
+                obs.obstacles.push(q);
+                obs.obstacle_shapes.push(w.obstacles[o as usize].clone());
+            }
+        } else if let Some(sight) = &self.sight {
             // Only the obstacle points in view and in sight (the neighbours were chosen
             // so already): a point is its own obstacle's nearest, which cannot hide it.
             let mut k = 0;

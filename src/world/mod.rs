@@ -163,6 +163,22 @@ pub struct Sensor {
     /// Standard deviations of each detection's range, m, and bearing, radians.
     pub range_noise: f64,
     pub bearing_noise: f64,
+    /// A LiDAR on every robot (`sensor.lidar`), if any.
+    pub lidar: Option<Lidar>,
+}
+
+/// A planar LiDAR (`sensor.lidar`): its beams and how obstacles are read from its scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lidar {
+    pub rays: u32,
+    /// Maximum range, m.
+    pub range: f64,
+    /// Angular span, radians, centred on where the robot faces.
+    pub fov: f64,
+    /// Standard deviation of each beam's range, m.
+    pub noise: f64,
+    /// Sectors of the scan, each giving its nearest obstacle return as an obstacle point.
+    pub points: u32,
 }
 
 impl Sensor {
@@ -277,6 +293,8 @@ pub mod streams {
     pub const DROPOUT: u64 = 4;
     /// The sensor's range and bearing noise (`sensor.range_noise`, `bearing_noise_deg`).
     pub const DETECTION: u64 = 5;
+    /// The LiDAR's range noise (`sensor.lidar.noise`).
+    pub const LIDAR: u64 = 6;
 }
 
 /// Reads, parses and validates the world file at `path`.
@@ -625,6 +643,17 @@ impl World {
             crate::text::fmt_num(self.sensor.fov.to_degrees())
         );
         let f = &self.sensor;
+        if let Some(l) = &f.lidar {
+            let _ = writeln!(
+                s,
+                "  lidar: {} beams over {} deg, range {} m, range noise {} m, obstacles as the nearest return of {} sectors",
+                l.rays,
+                crate::text::fmt_num(l.fov.to_degrees()),
+                l.range,
+                l.noise,
+                l.points
+            );
+        }
         if f.dropout > 0.0 || f.latency > 0 || f.detection_noise() {
             let _ = writeln!(
                 s,

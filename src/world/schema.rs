@@ -76,6 +76,52 @@ pub struct SensorSpec {
     /// Standard deviation of each detection's bearing, degrees. Default 0.
     #[serde(default)]
     pub bearing_noise_deg: f64,
+    /// A LiDAR on every robot. Default: none (`rays: 0`).
+    #[serde(default)]
+    pub lidar: LidarSpec,
+}
+
+/// A planar LiDAR: `rays` beams spread evenly over `fov_deg` about where the robot faces,
+/// each returning the range to the first obstacle or robot within `range`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LidarSpec {
+    /// Beams per scan (0: no LiDAR). Default 0.
+    #[serde(default)]
+    pub rays: u32,
+    /// Maximum range, m. Default 5.
+    #[serde(default = "lidar_range")]
+    pub range: f64,
+    /// Angular span, degrees, centred on where the robot faces. Default 360.
+    #[serde(default = "full_circle")]
+    pub fov_deg: f64,
+    /// Standard deviation of each beam's range, m. Default 0.
+    #[serde(default)]
+    pub noise: f64,
+    /// The obstacles a robot senses from its scan: the nearest obstacle return in each of
+    /// this many equal sectors of the scan. Default 16.
+    #[serde(default = "lidar_points")]
+    pub points: u32,
+}
+
+fn lidar_range() -> f64 {
+    5.0
+}
+
+fn lidar_points() -> u32 {
+    16
+}
+
+impl Default for LidarSpec {
+    fn default() -> Self {
+        Self {
+            rays: 0,
+            range: lidar_range(),
+            fov_deg: full_circle(),
+            noise: 0.0,
+            points: lidar_points(),
+        }
+    }
 }
 
 fn full_circle() -> f64 {
@@ -91,6 +137,7 @@ impl Default for SensorSpec {
             latency: 0,
             range_noise: 0.0,
             bearing_noise_deg: 0.0,
+            lidar: LidarSpec::default(),
         }
     }
 }

@@ -276,6 +276,7 @@ fn controller(
         latency: 0,
         range_noise: 0.0,
         bearing_noise: 0.0,
+        lidar: None,
         range: positive("controller.sensing_distance", c.sensing_distance)?,
     };
     if sensor.range <= game.ideal_distance {
@@ -578,6 +579,9 @@ pub(super) fn per_robot_by_rule(rule: GoalRule, start: &[Vec2]) -> Check<Goal> {
     Ok(Goal::PerRobot { goals, rule })
 }
 
+/// Most beams of `sensor.lidar.rays`.
+pub const MAX_RAYS: u32 = 4096;
+
 /// Most control steps of `sensor.latency` (the steps a run keeps of its past).
 pub const MAX_LATENCY: u64 = 100;
 
@@ -610,7 +614,56 @@ fn sensing(spec: &super::schema::SensorSpec, range: Sensor) -> Check<Sensor> {
     }
     non_negative("sensor.range_noise", spec.range_noise)?;
     non_negative("sensor.bearing_noise_deg", spec.bearing_noise_deg)?;
+    let l = &spec.lidar;
+    let lidar = if l.rays == 0 {
+        None
+    } else {
+        if l.rays > MAX_RAYS {
+            return bad(
+                "sensor.lidar.rays",
+                format!("at most {MAX_RAYS} beams, got {}", l.rays),
+            );
+        }
+        let range = positive("sensor.lidar.range", l.range)?;
+        if range > crate::world::MAX_COORD {
+            return bad(
+                "sensor.lidar.range",
+                format!("at most {} m", crate::world::MAX_COORD),
+            );
+        }
+        if !(l.fov_deg.is_finite() && l.fov_deg > 0.0 && l.fov_deg <= 360.0) {
+            return bad(
+                "sensor.lidar.fov_deg",
+                format!(
+                    "must be above 0 and at most 360 degrees, got {}",
+                    crate::text::fmt_err(l.fov_deg)
+                ),
+            );
+        }
+        non_negative("sensor.lidar.noise", l.noise)?;
+        if l.points == 0 || l.points > l.rays {
+            return bad(
+                "sensor.lidar.points",
+                format!(
+                    "from 1 to the number of rays ({}), got {}",
+                    l.rays, l.points
+                ),
+            );
+        }
+        Some(crate::world::Lidar {
+            rays: l.rays,
+            range,
+            fov: if l.fov_deg == 360.0 {
+                std::f64::consts::TAU
+            } else {
+                l.fov_deg.to_radians()
+            },
+            noise: l.noise,
+            points: l.points,
+        })
+    };
     Ok(Sensor {
+        lidar,
         dropout: spec.dropout,
         latency: spec.latency,
         range_noise: spec.range_noise,
