@@ -15,6 +15,11 @@
 //!    at random angles. Each lookup must sense the same points in the same order as checking
 //!    every obstacle (asserted).
 //!
+//! 3. The world file's `sensor` options on `room_map.ron` in whole control steps (its 12
+//!    robots, 150 steps, the game deciding): as written (everything in range), the line of
+//!    sight (`occlusion: Obstacles`), robots hiding too, and a 64-beam LiDAR of the sensing
+//!    distance's range, in microseconds per step and against the first.
+//!
 //! Alternated over 15 rounds; prints the median and the fastest round, in nanoseconds per
 //! robot-observation. Under `cargo test` (no `--bench` argument) it makes one short round,
 //! as a check that it runs and that the lookups agree.
@@ -319,6 +324,65 @@ fn main() {
             s[2].1,
             if case.picks_grid { " " } else { "*" },
             s[2].0 / s[1].0
+        );
+    }
+
+    // 3. The sensor's options in whole steps.
+    let variants: Vec<(&str, gamenav::world::World)> = {
+        use gamenav::world::schema::Occlusion;
+        let mut base = load("room_map.ron");
+        base.stop_at_goal = false;
+        let with = |f: &dyn Fn(&mut gamenav::world::World)| {
+            let mut w = base.clone();
+            f(&mut w);
+            w
+        };
+        vec![
+            ("everything in range", base.clone()),
+            (
+                "line of sight",
+                with(&|w| w.sensor.occlusion = Occlusion::Obstacles),
+            ),
+            (
+                "line of sight, robots too",
+                with(&|w| w.sensor.occlusion = Occlusion::ObstaclesAndRobots),
+            ),
+            (
+                "64-beam LiDAR",
+                with(&|w| {
+                    w.sensor.lidar = Some(gamenav::world::Lidar {
+                        rays: 64,
+                        range: w.sensor.range,
+                        fov: std::f64::consts::TAU,
+                        noise: 0.0,
+                        points: 16,
+                    })
+                }),
+            ),
+        ]
+    };
+    let steps = if timing { 150 } else { 10 };
+    let mut step_times = vec![Vec::new(); variants.len()];
+    for round in 0..variants.len() * rounds {
+        let k = round % variants.len();
+        let mut sim = gamenav::sim::Simulation::builder(variants[k].1.clone())
+            .schedule(gamenav::sim::Schedule::Serial)
+            .steps(steps)
+            .build()
+            .unwrap();
+        let start = std::time::Instant::now();
+        sim.run_for(steps).unwrap();
+        step_times[k].push(start.elapsed().as_nanos() as f64 / 1e3 / steps as f64);
+    }
+    println!(
+        "the sensor's options on room_map.ron, {steps} steps, serial (microseconds per step):"
+    );
+    let first = stats(&step_times[0]).0;
+    for (k, (name, _)) in variants.iter().enumerate() {
+        let (median, fastest) = stats(&step_times[k]);
+        println!(
+            "  {name:<28} median {median:>8.1}, fastest {fastest:>8.1}, {:>5.2}x",
+            median / first
         );
     }
 }
