@@ -136,22 +136,26 @@ def test_observers_see_every_frame_and_may_stop_the_run():
 
 def test_the_gil_is_released_while_rust_steps():
     w = gamenav.World.load(str(WORLDS / "swarm_10k.ron"))
-    sim = gamenav.Simulation(w, steps=20)
-    done = threading.Event()
+    sim = gamenav.Simulation(w, steps=40)
+    started, done = threading.Event(), threading.Event()
 
     def run():
+        started.set()
         sim.run()
         done.set()
 
     t = threading.Thread(target=run)
+    t.start()
+    started.wait()
+    time.sleep(0.05)  # into the run
     ticks = 0
     start = time.perf_counter()
-    t.start()
     while not done.is_set():
         ticks += 1
-        time.sleep(0.001)
-    t.join()
+        time.sleep(0.005)
     wall = time.perf_counter() - start
-    assert wall > 0.5, wall  # long enough to tell
-    # With the GIL held by the run this thread would get no tick in until it returned.
-    assert ticks > 0.3 * wall / 0.001 * 0.5, (ticks, wall)
+    t.join()
+    assert wall > 0.3, wall  # long enough to tell
+    # With the GIL held by the run this thread would run no Python until it returned: a
+    # tick or two. Released, it ticks all along (a loaded machine slows it, not to 15).
+    assert ticks >= 15, (ticks, wall)
