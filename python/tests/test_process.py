@@ -51,6 +51,7 @@ def test_no_leak_over_10000_steps():
 SCRIPT = """
 import sys, time, gamenav
 w = gamenav.World.load(sys.argv[1])
+w.set("team.start.Grid.count", 1000)
 sim = gamenav.Simulation(w, record=sys.argv[2])
 print("running", flush=True)
 try:
