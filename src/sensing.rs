@@ -499,19 +499,8 @@ impl ObstacleIndex {
 
     /// Parry's BVH over `obstacles`, whatever their size.
     pub fn tree(obstacles: &[Shape], sensing_distance: f64) -> Self {
-        use parry2d_f64::bounding_volume::Aabb;
-        let boxes: Vec<Aabb> = obstacles
-            .iter()
-            .map(|o| {
-                let (lo, hi) = o.aabb();
-                Aabb::new(pv(lo), pv(hi))
-            })
-            .collect();
         Self(Index::Tree {
-            bvh: parry2d_f64::partitioning::Bvh::from_leaves(
-                parry2d_f64::partitioning::BvhBuildStrategy::Binned,
-                &boxes,
-            ),
+            bvh: obstacle_bvh(obstacles),
             sensing_distance,
         })
     }
@@ -544,6 +533,23 @@ impl ObstacleIndex {
             }
         }
     }
+}
+
+/// Parry's bounding-volume hierarchy over the obstacles' bounding boxes, leaf k obstacle k
+/// (sensing's index, and the line of sight's and the LiDAR's candidates).
+pub(crate) fn obstacle_bvh(obstacles: &[Shape]) -> parry2d_f64::partitioning::Bvh {
+    use parry2d_f64::bounding_volume::Aabb;
+    let boxes: Vec<Aabb> = obstacles
+        .iter()
+        .map(|o| {
+            let (lo, hi) = o.aabb();
+            Aabb::new(pv(lo), pv(hi))
+        })
+        .collect();
+    parry2d_f64::partitioning::Bvh::from_leaves(
+        parry2d_f64::partitioning::BvhBuildStrategy::Binned,
+        &boxes,
+    )
 }
 
 /// Indices of the robots within sensing distance of each robot, by all-pairs scan: the

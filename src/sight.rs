@@ -25,19 +25,8 @@ pub struct Occluders {
 impl Occluders {
     /// The blockers of `obstacles` (in their order).
     pub fn new(obstacles: &[Shape]) -> Self {
-        use parry2d_f64::bounding_volume::Aabb;
-        let boxes: Vec<Aabb> = obstacles
-            .iter()
-            .map(|o| {
-                let (lo, hi) = o.aabb();
-                Aabb::new(pv(lo), pv(hi))
-            })
-            .collect();
         Self {
-            bvh: parry2d_f64::partitioning::Bvh::from_leaves(
-                parry2d_f64::partitioning::BvhBuildStrategy::Binned,
-                &boxes,
-            ),
+            bvh: crate::sensing::obstacle_bvh(obstacles),
         }
     }
 

@@ -211,19 +211,7 @@ fn custom_metric_reaches_the_summary_the_recording_and_runs_csv() {
     let Some(tools) = common::rerun_tools() else {
         return;
     };
-    let counted = tools.python(
-        r#"
-import sys
-from rerun.experimental import RrdReader
-n = 0
-for chunk in RrdReader(sys.argv[1]).stream():
-    if chunk.entity_path == "/metrics/user/spread" and not chunk.is_static:
-        n += chunk.to_record_batch().num_rows
-print(n)
-"#,
-        [&rrd],
-    );
-    let frames: usize = counted.trim().parse().unwrap();
+    let frames = tools.entity_rows(&rrd, "/metrics/user/spread") as usize;
     let steps: usize = out
         .lines()
         .find_map(|l| l.strip_prefix("steps            "))

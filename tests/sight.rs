@@ -517,19 +517,7 @@ fn room_map_with_a_lidar_runs_and_records_its_scans() {
         return;
     };
     tools.verify(&rrd);
-    let counted = tools.python(
-        r#"
-import sys
-from rerun.experimental import RrdReader
-frames = 0
-for chunk in RrdReader(sys.argv[1]).stream():
-    if chunk.entity_path == "/world/lidar" and not chunk.is_static:
-        frames += chunk.to_record_batch().num_rows
-print(frames)
-"#,
-        [&rrd],
-    );
-    let frames: u64 = counted.trim().parse().unwrap();
+    let frames = tools.entity_rows(&rrd, "/world/lidar");
     assert_eq!(
         frames,
         summary.stats.steps + 1,

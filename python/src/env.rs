@@ -97,7 +97,6 @@ struct Episode {
     obs: Vec<f32>,
     /// Reused observation.
     scratch: Observation,
-    instance: u64,
 }
 
 /// What one step gives back, per agent.
@@ -137,7 +136,6 @@ impl Episode {
             obs: vec![0.0; spec.agents.len() * spec.obs_dim()],
             scratch: Observation::default(),
             sim,
-            instance,
         };
         e.distance = e.distances(spec);
         e.observe(spec);
@@ -463,15 +461,6 @@ impl PyTeamEnv {
             .as_ref()
             .ok_or_else(|| GamenavError::new_err("no episode: reset first"))?;
         crate::arrays::points(py, &e.sim.goals())
-    }
-
-    /// The episode's step count and instance.
-    fn clock(&self) -> PyResult<(u64, u64)> {
-        let guard = self.episode.lock().unwrap_or_else(|p| p.into_inner());
-        let e = guard
-            .as_ref()
-            .ok_or_else(|| GamenavError::new_err("no episode: reset first"))?;
-        Ok((e.sim.step_count(), e.instance))
     }
 }
 

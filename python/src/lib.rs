@@ -104,12 +104,12 @@ fn evaluate(
     let mut interrupt = None;
     let opts_ref = &opts;
     let result = watch_signals(py, &stop, &mut interrupt, move || eval::evaluate(opts_ref));
-    let summary = result.map_err(|_| errors::GamenavError::new_err("the evaluation panicked"))?;
-    let summary = summary.map_err(error)?;
+    result
+        .map_err(|_| errors::GamenavError::new_err("the evaluation panicked"))?
+        .map_err(error)?;
     if let Some(e) = interrupt {
         return Err(e);
     }
-    let _ = summary;
     Ok(out)
 }
 

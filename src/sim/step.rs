@@ -481,12 +481,17 @@ impl View<'_> {
     /// Robot `i`'s observation (with noise), written into `obs`.
     fn observe_into(&self, i: usize, obs: &mut Observation) {
         let w = self.world;
+        // With a LiDAR the obstacles are read from its scan below, not sensed here.
+        let (obstacles, index) = match w.sensor.lidar {
+            Some(_) => (&[][..], None),
+            None => (&w.obstacles[..], self.obstacle_index),
+        };
         sensing::observe_into(
             self.positions,
             self.velocities,
             self.neighbours.of(i),
-            &w.obstacles,
-            self.obstacle_index,
+            obstacles,
+            index,
             i,
             self.goal,
             w.goal.per_robot(),
@@ -522,8 +527,6 @@ impl View<'_> {
             }
             obs.scan_start = scan.start;
             obs.scan_step = scan.step;
-            obs.obstacles.clear();
-            obs.obstacle_shapes.clear();
             for (q, o) in scan.obstacle_points(obs.position, &obs.scan, lidar.points) {
                 obs.obstacles.push(q);
                 obs.obstacle_shapes.push(w.obstacles[o as usize].clone());

@@ -208,6 +208,24 @@ impl RerunTools {
         );
     }
 
+    /// Rows logged at `entity` (a path such as `/world/lidar`) outside its static data, as
+    /// the SDK reads the recording back: one per frame it was logged at.
+    pub fn entity_rows(&self, path: &Path, entity: &str) -> u64 {
+        let out = self.python(
+            r#"
+import sys
+from rerun.experimental import RrdReader
+n = 0
+for chunk in RrdReader(sys.argv[1]).stream():
+    if chunk.entity_path == sys.argv[2] and not chunk.is_static:
+        n += chunk.to_record_batch().num_rows
+print(n)
+"#,
+            [path.as_os_str(), std::ffi::OsStr::new(entity)],
+        );
+        out.trim().parse().expect("a row count")
+    }
+
     /// Runs `script` with the SDK's Python on `args`; its standard output (the test fails if
     /// the script does).
     pub fn python<A: AsRef<std::ffi::OsStr>>(
