@@ -219,6 +219,7 @@ fn main() {
             &[Vec2::zeros()],
             &[],
             settings[k].1,
+            &[],
             indices[k].as_ref(),
             0,
             w.goal.at(0.0).0,

@@ -315,6 +315,7 @@ pub fn observe(
         velocities,
         neighbours,
         obstacles,
+        &[],
         None,
         i,
         goal,
@@ -327,6 +328,8 @@ pub fn observe(
 
 /// [`observe`] into `obs`, reusing its allocations (a step senses once per robot), with the
 /// obstacles looked up in `index` (when given) instead of all checked: the same observation.
+/// `groups` are the obstacles' groups ([`crate::world::World::obstacle_groups`]; empty when
+/// each is its own), passed on for the obstacles sensed.
 #[doc(hidden)]
 #[allow(clippy::too_many_arguments)]
 pub fn observe_into(
@@ -334,6 +337,7 @@ pub fn observe_into(
     velocities: &[Vec2],
     neighbours: &[u32],
     obstacles: &[Shape],
+    groups: &[u32],
     index: Option<&ObstacleIndex>,
     i: usize,
     goal: Vec2,
@@ -360,17 +364,22 @@ pub fn observe_into(
     }
     obs.obstacles.clear();
     obs.obstacle_shapes.clear();
-    let mut sense = |o: &Shape| {
+    obs.obstacle_groups.clear();
+    let mut sense = |k: usize| {
+        let o = &obstacles[k];
         if let Some(q) = o.sensed_point(p, sensing_distance) {
             obs.obstacles.push(q);
             obs.obstacle_shapes.push(o.clone());
+            if let Some(&g) = groups.get(k) {
+                obs.obstacle_groups.push(g);
+            }
         }
     };
     match index {
         Some(index) => {
-            index.for_each_candidate(p, |k| sense(&obstacles[k as usize]));
+            index.for_each_candidate(p, |k| sense(k as usize));
         }
-        None => obstacles.iter().for_each(sense),
+        None => (0..obstacles.len()).for_each(sense),
     }
 }
 
@@ -637,6 +646,7 @@ mod tests {
                         &velocities,
                         &[],
                         &obstacles,
+                        &[],
                         Some(&index),
                         i,
                         Vec2::zeros(),

@@ -340,7 +340,7 @@ for chunk in RrdReader(path).stream():
                 blob = rb.column(name).to_pylist()[0]
                 open(out, "wb").write(bytes(blob[0] if isinstance(blob[0], list) else blob))
                 images += 1
-            if name.endswith("Transform3D:translation") or name.endswith("Transform3D:scale"):
+            if name.endswith("Transform3D:translation") or name.endswith("Transform3D:scale") or name.endswith("Transform3D:rotation_axis_angle"):
                 print(name.split(":")[-1].upper(), *rb.column(name).to_pylist()[0])
     if chunk.entity_path == "/world/obstacles/areas":
         outlines += 1
@@ -383,5 +383,100 @@ fn a_map_is_drawn_as_its_filled_cells() {
     assert_eq!(
         drawn, grid.occupied,
         "the drawn cells are the occupied ones"
+    );
+}
+
+/// The opaque pixels of the map image written to `png_out`, row by row.
+fn drawn_cells(png_out: &std::path::Path) -> (u32, u32, Vec<bool>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(png_out).unwrap(),
+    ));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0u8; reader.output_buffer_size().unwrap()];
+    let frame = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(frame.color_type, png::ColorType::Rgba);
+    let drawn = buf.chunks(4).map(|p| p[3] == 255).collect();
+    (frame.width, frame.height, drawn)
+}
+
+/// Nav2's depot (with the game) and warehouse (with ORCA) recorded: `rerun rrd verify`
+/// accepts both, each map is drawn as one image at its corner whose opaque pixels are
+/// exactly its obstacle cells (occupied and unknown); a turned map's transform carries
+/// its yaw.
+#[test]
+fn map_server_worlds_are_drawn_as_their_maps() {
+    let Some(tools) = rerun_tools() else { return };
+    let dir = common::tempdir().unwrap();
+    for (name, method, top) in [
+        ("depot", "game", "[0.0, 15.350000381469727, 0.0]"),
+        (
+            "warehouse",
+            "orca",
+            "[-15.100000381469727, 25.219999313354492, 0.0]",
+        ),
+    ] {
+        let rrd = dir.path().join(format!("{name}.rrd"));
+        let png_out = dir.path().join(format!("{name}.png"));
+        let mut world = gamenav::world::load(&root().join(format!("worlds/{name}.ron"))).unwrap();
+        world.method = gamenav::controller::Method::parse(method).unwrap();
+        record_world(world.clone(), Some(5), &rrd, &mut []).unwrap();
+        tools.verify(&rrd);
+        let out = tools.python(MAP_IMAGE, [rrd.as_os_str(), png_out.as_os_str()]);
+        let line = |key: &str| printed(&out, key);
+        assert_eq!(line("IMAGES"), "1", "{out}");
+        assert_eq!(
+            line("OUTLINES"),
+            "0",
+            "{name}: no block drawn as an outline: {out}"
+        );
+        assert_eq!(line("TRANSLATION"), top, "{name}: {out}");
+        let layer = &world.maps[0];
+        let (w, h, drawn) = drawn_cells(&png_out);
+        assert_eq!(
+            (w as usize, h as usize),
+            (layer.grid.width, layer.grid.height)
+        );
+        assert_eq!(
+            drawn, layer.grid.occupied,
+            "{name}: the opaque pixels are the obstacle cells"
+        );
+    }
+    // A map turned by its origin's yaw: the image turns with it.
+    std::fs::write(
+        dir.path().join("turned.yaml"),
+        "image: turned.png\nresolution: 0.1\norigin: [2.0, 1.0, 0.5]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    common::write_png(&dir.path().join("turned.png"), 20, 10, |c, r| {
+        if c == 0 || r == 9 { 0 } else { 255 }
+    });
+    let world_file = dir.path().join("turned.ron");
+    std::fs::write(
+        &world_file,
+        common::SMALL_WORLD.replace(
+            "Point(center: (4.0, 0.5), radius: 0.15),",
+            "Map(yaml: \"turned.yaml\"),",
+        ),
+    )
+    .unwrap();
+    let world = gamenav::world::load(&world_file).unwrap();
+    let rrd = dir.path().join("turned.rrd");
+    let png_out = dir.path().join("turned.png.out");
+    record_world(world, Some(2), &rrd, &mut []).unwrap();
+    tools.verify(&rrd);
+    let out = tools.python(MAP_IMAGE, [rrd.as_os_str(), png_out.as_os_str()]);
+    let rotation = printed(&out, "ROTATION_AXIS_ANGLE");
+    assert_eq!(rotation, "{'axis': [0.0, 0.0, 1.0], 'angle': 0.5}", "{out}");
+    // The top-left corner: origin + R(0.5) (0, 1 m).
+    let (s, c) = 0.5f64.sin_cos();
+    let top = printed(&out, "TRANSLATION");
+    let xy: Vec<f64> = top
+        .trim_matches(|ch| ch == '[' || ch == ']')
+        .split(", ")
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        (xy[0] - (2.0 - s)).abs() < 1e-6 && (xy[1] - (1.0 + c)).abs() < 1e-6,
+        "{out}"
     );
 }

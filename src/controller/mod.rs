@@ -41,6 +41,11 @@ pub struct Observation {
     /// The same obstacles' shapes, in the same order, moved by the same sensing error as
     /// their points (used by ORCA, which avoids polygons).
     pub obstacle_shapes: Vec<crate::geom::Shape>,
+    /// Which of the same obstacles are parts of one object, in the same order: obstacles
+    /// with equal values belong together (the blocks of one connected part of a map).
+    /// Empty when each sensed obstacle is its own. The game's obstacle term counts a group
+    /// once, at its nearest point ([`for_each_obstacle`]).
+    pub obstacle_groups: Vec<u32>,
     /// The robot's goal: the team's (known to every robot), or its own.
     pub goal: Vec2,
     /// With per-robot goals, the sensed neighbours' true goals, in the same order (what a
@@ -72,6 +77,7 @@ impl Default for Observation {
             neighbour_velocities: Vec::new(),
             obstacles: Vec::new(),
             obstacle_shapes: Vec::new(),
+            obstacle_groups: Vec::new(),
             goal: Vec2::zeros(),
             neighbour_goals: Vec::new(),
             step: 0,
@@ -299,6 +305,43 @@ impl Method {
 impl std::fmt::Display for Method {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// The sensed obstacles a cost term counts, seen from `from`: each obstacle that `keep`
+/// accepts (given its index and squared distance from `from`), or, where the observation
+/// groups its obstacles, of each group only the accepted one nearest `from` (the first of
+/// equals). Visited in the observation's order, each with its index.
+pub fn for_each_obstacle(
+    obs: &Observation,
+    from: Vec2,
+    mut keep: impl FnMut(usize, f64) -> bool,
+    mut visit: impl FnMut(usize),
+) {
+    if obs.obstacle_groups.is_empty() {
+        for (k, &o) in obs.obstacles.iter().enumerate() {
+            if keep(k, (o - from).norm_squared()) {
+                visit(k);
+            }
+        }
+        return;
+    }
+    // (group, nearest obstacle, its squared distance), in the order the groups are met.
+    let mut nearest: smallvec::SmallVec<[(u32, usize, f64); 16]> = smallvec::SmallVec::new();
+    for (k, (&o, &g)) in obs.obstacles.iter().zip(&obs.obstacle_groups).enumerate() {
+        let d2 = (o - from).norm_squared();
+        if !keep(k, d2) {
+            continue;
+        }
+        match nearest.iter_mut().find(|n| n.0 == g) {
+            Some(n) if d2 < n.2 => (n.1, n.2) = (k, d2),
+            Some(_) => {}
+            None => nearest.push((g, k, d2)),
+        }
+    }
+    nearest.sort_unstable_by_key(|n| n.1);
+    for n in nearest {
+        visit(n.1);
     }
 }
 

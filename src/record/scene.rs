@@ -43,10 +43,13 @@ impl Recorder {
             .with_colors([rerun::Color::from_rgb(70, 70, 70)]),
         )?;
         // A map's blocks are drawn as its filled cells (below), not as outlines.
+        let in_map = |k: usize| world.maps.iter().any(|m| m.obstacles.contains(&k));
         let (disks, areas): (Vec<&Shape>, Vec<&Shape>) = world
             .obstacles
             .iter()
-            .filter(|o| !matches!(o, Shape::Block { .. }))
+            .enumerate()
+            .filter(|(k, o)| !matches!(o, Shape::Block { .. }) && !in_map(*k))
+            .map(|(_, o)| o)
             .partition(|o| matches!(o, Shape::Disk { .. }));
         let blue = rerun::Color::from_rgb(40, 90, 200);
         if !disks.is_empty() {
@@ -70,13 +73,20 @@ impl Recorder {
             )?;
         }
         for (k, layer) in world.maps.iter().enumerate() {
-            // The image's pixel (u, v) at x = origin.x + u r, y = origin.y + (h - v) r.
+            // The image's pixel (u, v) at origin + R(yaw) (u r, (h - v) r): scaled, turned
+            // about the map's origin, moved there.
             let (r, h) = (layer.resolution, layer.grid.height as f64);
+            let (sin, cos) = layer.yaw.sin_cos();
+            let top = layer.origin + Vec2::new(-sin * h * r, cos * h * r);
             let path = format!("world/obstacles/maps/{k}");
             rec.log_static(
                 path.as_str(),
-                &rerun::Transform3D::from_translation_scale(
-                    [layer.origin.x as f32, (layer.origin.y + h * r) as f32, 0.0],
+                &rerun::Transform3D::from_translation_rotation_scale(
+                    [top.x as f32, top.y as f32, 0.0],
+                    rerun::RotationAxisAngle::new(
+                        [0.0, 0.0, 1.0],
+                        rerun::Angle::from_radians(layer.yaw as f32),
+                    ),
                     rerun::Scale3D::from([r as f32, -r as f32, 1.0]),
                 ),
             )?;

@@ -482,15 +482,20 @@ impl View<'_> {
     fn observe_into(&self, i: usize, obs: &mut Observation) {
         let w = self.world;
         // With a LiDAR the obstacles are read from its scan below, not sensed here.
-        let (obstacles, index) = match w.sensor.lidar {
-            Some(_) => (&[][..], None),
-            None => (&w.obstacles[..], self.obstacle_index),
+        let (obstacles, groups, index) = match w.sensor.lidar {
+            Some(_) => (&[][..], &[][..], None),
+            None => (
+                &w.obstacles[..],
+                &w.obstacle_groups[..],
+                self.obstacle_index,
+            ),
         };
         sensing::observe_into(
             self.positions,
             self.velocities,
             self.neighbours.of(i),
             obstacles,
+            groups,
             index,
             i,
             self.goal,
@@ -530,16 +535,23 @@ impl View<'_> {
             for (q, o) in scan.obstacle_points(obs.position, &obs.scan, lidar.points) {
                 obs.obstacles.push(q);
                 obs.obstacle_shapes.push(w.obstacles[o as usize].clone());
+                if let Some(&g) = w.obstacle_groups.get(o as usize) {
+                    obs.obstacle_groups.push(g);
+                }
             }
         } else if let Some(sight) = &self.sight {
             // Only the obstacle points in view and in sight (the neighbours were chosen
             // so already): a point is its own obstacle's nearest, which cannot hide it.
             let mut k = 0;
             let shapes = &mut obs.obstacle_shapes;
+            let groups = &mut obs.obstacle_groups;
             obs.obstacles.retain(|&q| {
                 let keep = sight.sees(i, q, None, None);
                 if !keep {
                     shapes.remove(k);
+                    if !groups.is_empty() {
+                        groups.remove(k);
+                    }
                 } else {
                     k += 1;
                 }

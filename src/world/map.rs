@@ -1,7 +1,9 @@
-//! Occupancy maps: a PNG read as ROS's map_server and IR-SIM read one, its occupied cells
-//! merged into axis-aligned blocks ([`Shape::Block`]).
+//! Occupancy maps: a map_server YAML and its image ([`super::map_server`]), or a PNG read as
+//! IR-SIM reads one; their obstacle cells merged into blocks ([`Shape::Block`], or
+//! [`Shape::Rect`] on a map turned by its origin's yaw) and grouped into connected
+//! components.
 //!
-//! A pixel's occupancy is (255 - v) / 255 for its grey value v (the mean of red, green and
+//! The PNG form: a pixel's occupancy is (255 - v) / 255 for its grey value v (the mean of red, green and
 //! blue; alpha ignored), so black is occupied and white free; a cell is an obstacle when
 //! that exceeds the threshold. Row 0 of the image is the top of the map: pixel (column c,
 //! row r) of an image h pixels high covers x in origin.x + [c, c + 1] x resolution and y in
@@ -27,23 +29,53 @@ pub struct Grid {
     pub occupied: Vec<bool>,
 }
 
-/// A map as a world holds it for drawing: its cells and where they lie.
+/// A map as a world holds it for drawing and reporting: its cells and where they lie.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layer {
+    /// The obstacle cells (occupied, and unknown where unknown cells are obstacles).
     pub grid: Grid,
+    /// map_server's unknown cells, `unknown[r * width + c]` (empty for a PNG map, which has
+    /// none).
+    pub unknown: Vec<bool>,
+    /// Whether the unknown cells are obstacles (in `grid`) or free.
+    pub unknown_is_obstacle: bool,
     /// Metres per cell.
     pub resolution: f64,
     /// The lower-left corner of the image's bottom-left cell.
     pub origin: Vec2,
+    /// The map's turn about `origin`, radians counter-clockwise (map_server's origin yaw).
+    pub yaw: f64,
+    /// The world's obstacles that are this map's blocks.
+    pub obstacles: std::ops::Range<usize>,
+    /// Connected groups (8-connected) of obstacle cells.
+    pub components: usize,
+    /// Whether the game weighs each component once (`sensed: Components`) or each block.
+    pub grouped: bool,
 }
 
 impl Layer {
-    /// The occupied cells as a PNG image, the map's own size and orientation: occupied
-    /// cells in `rgba`, free cells transparent.
+    /// Number of unknown cells.
+    pub fn unknown_cells(&self) -> usize {
+        self.unknown.iter().filter(|u| **u).count()
+    }
+
+    /// The map as a PNG image, the map's own size and orientation: obstacle cells in
+    /// `rgba`, unknown cells grey (opaque where they are obstacles, faint where free), free
+    /// cells transparent.
     pub fn overlay_png(&self, rgba: [u8; 4]) -> Vec<u8> {
         let mut pixels = Vec::with_capacity(self.grid.occupied.len() * 4);
-        for &o in &self.grid.occupied {
-            pixels.extend_from_slice(if o { &rgba } else { &[0, 0, 0, 0] });
+        let grey: [u8; 4] = if self.unknown_is_obstacle {
+            [120, 120, 130, 255]
+        } else {
+            [120, 120, 130, 40]
+        };
+        for (k, &o) in self.grid.occupied.iter().enumerate() {
+            let unknown = self.unknown.get(k).copied().unwrap_or(false);
+            pixels.extend_from_slice(match (o, unknown) {
+                (_, true) => &grey,
+                (true, false) => &rgba,
+                (false, false) => &[0, 0, 0, 0],
+            });
         }
         let mut out = Vec::new();
         let mut encoder =
@@ -143,24 +175,69 @@ pub fn decode(path: &Path, bytes: &[u8], threshold: f64) -> Result<Grid, MapErro
     })
 }
 
+/// A rectangle of cells: columns `c0..c1`, rows `r0..r1` from the top.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CellRect {
+    pub c0: usize,
+    pub c1: usize,
+    pub r0: usize,
+    pub r1: usize,
+}
+
 /// The occupied cells of `grid` merged into blocks, in world coordinates.
 pub fn blocks(grid: &Grid, resolution: f64, origin: Vec2) -> Vec<Shape> {
+    shapes(&rects(grid), grid.height, resolution, origin, 0.0)
+}
+
+/// The cell rectangles as shapes of a map `height` cells high whose lower-left corner is
+/// at `origin`, turned by `yaw` about it: axis-aligned blocks when `yaw` is 0, rotated
+/// rectangles otherwise.
+pub fn shapes(
+    rects: &[CellRect],
+    height: usize,
+    resolution: f64,
+    origin: Vec2,
+    yaw: f64,
+) -> Vec<Shape> {
+    let (sin, cos) = yaw.sin_cos();
+    rects
+        .iter()
+        .map(|r| {
+            if yaw == 0.0 {
+                let x0 = origin.x + r.c0 as f64 * resolution;
+                let x1 = origin.x + r.c1 as f64 * resolution;
+                let y0 = origin.y + (height - r.r1) as f64 * resolution;
+                let y1 = origin.y + (height - r.r0) as f64 * resolution;
+                return Shape::Block {
+                    center: v2((x0 + x1) / 2.0, (y0 + y1) / 2.0),
+                    half_extents: v2((x1 - x0) / 2.0, (y1 - y0) / 2.0),
+                };
+            }
+            // The centre in the map's frame, turned about its origin.
+            let cx = (r.c0 + r.c1) as f64 / 2.0 * resolution;
+            let cy = (2 * height - r.r0 - r.r1) as f64 / 2.0 * resolution;
+            Shape::Rect {
+                center: origin + v2(cos * cx - sin * cy, sin * cx + cos * cy),
+                half_extents: v2(
+                    (r.c1 - r.c0) as f64 / 2.0 * resolution,
+                    (r.r1 - r.r0) as f64 / 2.0 * resolution,
+                ),
+                angle: yaw,
+            }
+        })
+        .collect()
+}
+
+/// The occupied cells of `grid` merged into rectangles: runs of occupied cells along each
+/// row, and a run continued downwards while the rows below hold the same run. Every
+/// occupied cell lies in exactly one rectangle.
+pub fn rects(grid: &Grid) -> Vec<CellRect> {
     // Open rectangles: a run of columns [c0, c1) and the row it began in.
     let mut open: std::collections::BTreeMap<(usize, usize), usize> = Default::default();
     let mut done = Vec::new();
-    let block = |(c0, c1): (usize, usize), r0: usize, r1: usize| {
-        // Rows r0..=r1 from the top.
-        let x0 = origin.x + c0 as f64 * resolution;
-        let x1 = origin.x + c1 as f64 * resolution;
-        let y0 = origin.y + (grid.height - 1 - r1) as f64 * resolution;
-        let y1 = origin.y + (grid.height - r0) as f64 * resolution;
-        Shape::Block {
-            center: v2((x0 + x1) / 2.0, (y0 + y1) / 2.0),
-            half_extents: v2((x1 - x0) / 2.0, (y1 - y0) / 2.0),
-        }
-    };
+    let mut runs = Vec::new();
     for r in 0..=grid.height {
-        let mut runs = Vec::new();
+        runs.clear();
         if r < grid.height {
             let row = &grid.occupied[r * grid.width..(r + 1) * grid.width];
             let mut c = 0;
@@ -177,17 +254,55 @@ pub fn blocks(grid: &Grid, resolution: f64, origin: Vec2) -> Vec<Shape> {
             }
         }
         // Rectangles whose run this row does not continue end at the row above.
-        let ended: Vec<(usize, usize)> =
-            open.keys().filter(|k| !runs.contains(k)).copied().collect();
-        for k in ended {
-            let r0 = open.remove(&k).expect("open");
-            done.push(block(k, r0, r - 1));
+        let ended: Vec<(usize, usize)> = open
+            .keys()
+            .filter(|k| runs.binary_search(k).is_err())
+            .copied()
+            .collect();
+        for (c0, c1) in ended {
+            let r0 = open.remove(&(c0, c1)).expect("open");
+            done.push(CellRect { c0, c1, r0, r1: r });
         }
-        for run in runs {
+        for &run in &runs {
             open.entry(run).or_insert(r);
         }
     }
     done
+}
+
+/// The connected components of the occupied cells (8-connected): each occupied cell's
+/// component, numbered from 0 in the order their first cells are met (row by row), `u32::MAX`
+/// for free cells; and the number of components.
+pub fn components(grid: &Grid) -> (Vec<u32>, usize) {
+    let (w, h) = (grid.width, grid.height);
+    let mut label = vec![u32::MAX; w * h];
+    let mut count = 0u32;
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if !grid.occupied[start] || label[start] != u32::MAX {
+            continue;
+        }
+        label[start] = count;
+        stack.push(start);
+        while let Some(k) = stack.pop() {
+            let (r, c) = (k / w, k % w);
+            for dr in -1i64..=1 {
+                for dc in -1i64..=1 {
+                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                    if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
+                        continue;
+                    }
+                    let j = rr as usize * w + cc as usize;
+                    if grid.occupied[j] && label[j] == u32::MAX {
+                        label[j] = count;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        count += 1;
+    }
+    (label, count as usize)
 }
 
 /// Rasterises `blocks` back onto a grid of `width` x `height` cells: a cell is occupied when
@@ -257,6 +372,68 @@ mod tests {
                 .sum();
             let cells = grid.occupied.iter().filter(|o| **o).count() as f64;
             assert!((area / (0.05 * 0.05) - cells).abs() < 1e-6 * cells.max(1.0));
+        }
+    }
+
+    #[test]
+    fn components_join_cells_that_touch_even_at_a_corner() {
+        // Two cells touching at a corner are one component; a cell two columns away is
+        // another; every block lies in one component.
+        let rows = ["X..X.", ".X...", ".....", "XX..X"];
+        let grid = Grid {
+            width: 5,
+            height: 4,
+            occupied: rows
+                .iter()
+                .flat_map(|r| r.chars().map(|c| c == 'X'))
+                .collect(),
+        };
+        let (labels, count) = components(&grid);
+        assert_eq!(count, 4);
+        assert_eq!(labels[0], labels[6], "diagonal neighbours");
+        assert_ne!(labels[0], labels[3]);
+        assert_eq!(labels[15], labels[16]);
+        assert_ne!(labels[15], labels[19]);
+        assert_eq!(labels[1], u32::MAX);
+        for r in rects(&grid) {
+            let l = labels[r.r0 * 5 + r.c0];
+            for row in r.r0..r.r1 {
+                for c in r.c0..r.c1 {
+                    assert_eq!(labels[row * 5 + c], l);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_turned_map_without_a_turn_is_the_axis_aligned_one() {
+        let grid = Grid {
+            width: 3,
+            height: 2,
+            occupied: vec![true, true, false, false, true, true],
+        };
+        let origin = v2(1.0, -2.0);
+        let straight = blocks(&grid, 0.5, origin);
+        let turned = shapes(&rects(&grid), 2, 0.5, origin, 1e-300);
+        for (s, t) in straight.iter().zip(&turned) {
+            let (
+                Shape::Block {
+                    center: a,
+                    half_extents: ha,
+                },
+                Shape::Rect {
+                    center: b,
+                    half_extents: hb,
+                    ..
+                },
+            ) = (s, t)
+            else {
+                panic!("{s:?} {t:?}");
+            };
+            assert!(
+                (a - b).norm() < 1e-12 && (ha - hb).norm() < 1e-12,
+                "{s:?} {t:?}"
+            );
         }
     }
 }

@@ -2,6 +2,7 @@
 
 mod checks;
 pub mod map;
+pub mod map_server;
 mod obstacles;
 pub mod schema;
 pub mod set;
@@ -214,6 +215,10 @@ pub struct World {
     pub goal: Goal,
     pub reach_threshold: f64,
     pub obstacles: Vec<Shape>,
+    /// Which obstacles are parts of one: `obstacle_groups[k]` is obstacle k's group, shared
+    /// by the blocks of one connected component of a map (`sensed: Components`); empty when
+    /// every obstacle is its own. The game weighs a group once in its obstacle term.
+    pub obstacle_groups: Vec<u32>,
     /// The occupancy maps whose blocks are among `obstacles`, for drawing (shared: a map
     /// can hold millions of cells, and every instance of a world has the same maps).
     pub maps: Vec<std::sync::Arc<map::Layer>>,
@@ -380,10 +385,14 @@ impl World {
             // beta1 + n beta2 - o beta3 >= 0: a lone robot fails it beyond beta1 / beta3
             // obstacle points.
             let lone = (g.beta1 / g.beta3).floor() as usize;
-            if self.obstacles.len() > lone {
+            // The game counts a group of parts once.
+            let counted = match self.obstacle_groups.iter().max() {
+                Some(&m) => m as usize + 1,
+                None => self.obstacles.len(),
+            };
+            if counted > lone {
                 w.push(format!(
-                    "the paper's stability condition beta1 + n beta2 - o beta3 >= 0 can fail: a robot with n neighbours fails it when it senses more than (beta1 + n beta2) / beta3 obstacle points, a lone robot beyond {lone}, and the world has {} obstacles",
-                    self.obstacles.len()
+                    "the paper's stability condition beta1 + n beta2 - o beta3 >= 0 can fail: a robot with n neighbours fails it when it senses more than (beta1 + n beta2) / beta3 obstacle points, a lone robot beyond {lone}, and the world has {counted} obstacles",
                 ));
             }
         }
@@ -443,7 +452,12 @@ impl World {
             let obstacles: Vec<Shape> = self
                 .obstacles
                 .iter()
-                .map(|o| {
+                .enumerate()
+                .map(|(k, o)| {
+                    if self.maps.iter().any(|m| m.obstacles.contains(&k)) {
+                        // A map's blocks (rectangles on a turned map) stay, as maps do.
+                        return o.clone();
+                    }
                     let mut offset = || {
                         v2(
                             sym(&mut rng, r.obstacle_offset.x),
@@ -604,8 +618,10 @@ impl World {
         let _ = writeln!(s, "  reach threshold T: {} m", self.reach_threshold);
         // Points, squares and rectangles, polygons, wall segments, map blocks.
         let mut kinds = [0usize; 5];
-        for o in &self.obstacles {
+        for (k, o) in self.obstacles.iter().enumerate() {
+            let in_map = self.maps.iter().any(|m| m.obstacles.contains(&k));
             kinds[match o {
+                _ if in_map => 4,
                 Shape::Disk { .. } => 0,
                 Shape::Rect { .. } => 1,
                 Shape::Polygon { .. } => 2,
@@ -619,6 +635,35 @@ impl World {
             "  obstacles: {} ({disks} points, {rects} squares/rectangles, {polygons} polygons, {walls} wall segments, {blocks} map blocks)",
             self.obstacles.len(),
         );
+        for (k, m) in self.maps.iter().enumerate() {
+            let turn = if m.yaw == 0.0 {
+                String::new()
+            } else {
+                format!(", turned {} deg", crate::text::fmt_num(m.yaw.to_degrees()))
+            };
+            let unknown = match (m.unknown_cells(), m.unknown_is_obstacle) {
+                (0, _) => "no unknown cells".to_owned(),
+                (n, true) => format!("{n} unknown cells, obstacles"),
+                (n, false) => format!("{n} unknown cells, free"),
+            };
+            let weighed = if m.grouped {
+                "the game weighs each component once"
+            } else {
+                "the game weighs each block"
+            };
+            let _ = writeln!(
+                s,
+                "  map {k}: {} x {} cells at {} m, origin ({}, {}){turn}; {} obstacle cells in {} blocks, {} components ({weighed}); {unknown}",
+                m.grid.width,
+                m.grid.height,
+                m.resolution,
+                m.origin.x,
+                m.origin.y,
+                m.grid.occupied.iter().filter(|o| **o).count(),
+                m.obstacles.len(),
+                m.components,
+            );
+        }
         let g = &self.game;
         let _ = writeln!(
             s,

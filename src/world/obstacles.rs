@@ -4,12 +4,21 @@
 use std::path::Path;
 
 use super::checks::{Check, bad, finite, point, positive, within};
-use super::schema::{ObstacleSpec, P2};
+use super::schema::{ObstacleSpec, P2, SensedSpec, UnknownSpec};
 use super::{FileRead, map};
 use crate::geom::{Shape, Vec2, v2};
 
-/// The obstacles as shapes, the map layers they include and the files read for them.
-type Obstacles = (Vec<Shape>, Vec<std::sync::Arc<map::Layer>>, Vec<FileRead>);
+/// The obstacles as shapes, the map layers they include, the files read for them, and each
+/// obstacle's group (empty when every obstacle is its own: see [`super::World::obstacle_groups`]).
+pub(super) struct Obstacles {
+    pub shapes: Vec<Shape>,
+    pub maps: Vec<std::sync::Arc<map::Layer>>,
+    pub files: Vec<FileRead>,
+    pub groups: Vec<u32>,
+}
+
+/// A map read: its obstacle cells, unknown cells, resolution, origin and yaw.
+type MapRead = (map::Grid, Vec<bool>, f64, Vec2, f64);
 
 /// The obstacles as shapes, the map layers they include (images read relative to `dir`),
 /// and the files read for them.
@@ -17,7 +26,10 @@ pub(super) fn obstacles(specs: &[ObstacleSpec], dir: &Path) -> Check<Obstacles> 
     let mut obstacles = Vec::with_capacity(specs.len());
     let mut maps = Vec::new();
     let mut files = Vec::new();
+    // Each map block's component (`u32::MAX`: its own), filled as the obstacles are.
+    let mut groups: Vec<u32> = Vec::new();
     for (k, o) in specs.iter().enumerate() {
+        groups.resize(obstacles.len(), u32::MAX);
         let field = |name: &str| format!("obstacles[{k}].{name}");
         let shape = match o {
             ObstacleSpec::Polygon { points } => {
@@ -25,36 +37,76 @@ pub(super) fn obstacles(specs: &[ObstacleSpec], dir: &Path) -> Check<Obstacles> 
                 continue;
             }
             ObstacleSpec::Map {
+                yaml,
                 image,
                 resolution,
                 origin,
                 threshold,
+                unknown,
+                sensed,
             } => {
-                let resolution = positive(&field("resolution"), *resolution)?;
-                let origin = point(&field("origin"), *origin)?;
-                let threshold = finite(&field("threshold"), *threshold)?;
-                if !(0.0..1.0).contains(&threshold) {
-                    return bad(
-                        field("threshold"),
-                        format!("{threshold}: an occupancy in [0, 1)"),
-                    );
-                }
-                let path = dir.join(image);
-                let bytes =
-                    super::map::read_bytes(&path).map_err(|e| (field("image"), e.to_string()))?;
-                let grid = super::map::decode(&path, &bytes, threshold)
-                    .map_err(|e| (field("image"), e.to_string()))?;
-                files.push(FileRead {
-                    hash: crate::files::Fnv1a::of(&bytes),
-                    path,
+                let map = match yaml {
+                    Some(yaml) => {
+                        for (name, given) in [
+                            ("image", image.is_some()),
+                            ("resolution", resolution.is_some()),
+                            ("origin", origin.is_some()),
+                            ("threshold", threshold.is_some()),
+                        ] {
+                            if given {
+                                return bad(
+                                    field(name),
+                                    format!(
+                                        "given with `yaml`: the map_server file {yaml:?} says it"
+                                    ),
+                                );
+                            }
+                        }
+                        map_server(&field("yaml"), &dir.join(yaml), *unknown, &mut files)?
+                    }
+                    None => png_map(
+                        &field,
+                        dir,
+                        image,
+                        (*resolution, *origin, *threshold),
+                        &mut files,
+                    )?,
+                };
+                let (grid, unknown_cells, resolution, origin, yaw) = map;
+                let far = [v2(1.0, 0.0), v2(0.0, 1.0), v2(1.0, 1.0)].map(|c| {
+                    let (s, c2) = yaw.sin_cos();
+                    let local = v2(c.x * grid.width as f64, c.y * grid.height as f64) * resolution;
+                    origin + v2(c2 * local.x - s * local.y, s * local.x + c2 * local.y)
                 });
-                let far = origin + v2(grid.width as f64, grid.height as f64) * resolution;
-                within(&field("resolution"), far)?;
-                obstacles.extend(super::map::blocks(&grid, resolution, origin));
-                maps.push(std::sync::Arc::new(super::map::Layer {
+                for corner in far {
+                    within(
+                        &field(if yaml.is_some() { "yaml" } else { "resolution" }),
+                        corner,
+                    )?;
+                }
+                let rects = map::rects(&grid);
+                let (labels, components) = map::components(&grid);
+                let first = obstacles.len();
+                obstacles.extend(map::shapes(&rects, grid.height, resolution, origin, yaw));
+                let grouped = *sensed == SensedSpec::Components;
+                let base = groups.len() as u32;
+                for r in &rects {
+                    groups.push(if grouped {
+                        base + labels[r.r0 * grid.width + r.c0]
+                    } else {
+                        u32::MAX
+                    });
+                }
+                maps.push(std::sync::Arc::new(map::Layer {
                     grid,
+                    unknown: unknown_cells,
+                    unknown_is_obstacle: *unknown == UnknownSpec::Obstacle,
                     resolution,
                     origin,
+                    yaw,
+                    obstacles: first..obstacles.len(),
+                    components,
+                    grouped,
                 }));
                 continue;
             }
@@ -108,7 +160,123 @@ pub(super) fn obstacles(specs: &[ObstacleSpec], dir: &Path) -> Check<Obstacles> 
         };
         obstacles.push(shape);
     }
-    Ok((obstacles, maps, files))
+    groups.resize(obstacles.len(), u32::MAX);
+    // Every obstacle its own group but a grouped map's blocks, which share their
+    // component's: numbered in obstacle order.
+    let groups = if groups.iter().all(|&g| g == u32::MAX) {
+        Vec::new()
+    } else {
+        renumber(&groups)
+    };
+    Ok(Obstacles {
+        shapes: obstacles,
+        maps,
+        files,
+        groups,
+    })
+}
+
+/// Group ids numbered 0, 1, ... in obstacle order: `u32::MAX` a group of its own, other
+/// values shared by the obstacles that carry them.
+fn renumber(groups: &[u32]) -> Vec<u32> {
+    let mut next = 0u32;
+    let mut seen = std::collections::HashMap::new();
+    let mut ids = Vec::with_capacity(groups.len());
+    for &g in groups {
+        let id = if g == u32::MAX {
+            None
+        } else {
+            seen.get(&g).copied()
+        };
+        ids.push(id.unwrap_or_else(|| {
+            if g != u32::MAX {
+                seen.insert(g, next);
+            }
+            next += 1;
+            next - 1
+        }));
+    }
+    ids
+}
+
+/// A PNG map (`Map(image, resolution, origin, threshold)`).
+fn png_map(
+    field: &dyn Fn(&str) -> String,
+    dir: &Path,
+    image: &Option<String>,
+    (resolution, origin, threshold): (Option<f64>, Option<P2>, Option<f64>),
+    files: &mut Vec<FileRead>,
+) -> Check<MapRead> {
+    let missing = |name: &str| {
+        bad(
+            field(name),
+            format!(
+                "missing: a map is `yaml: \"map.yaml\"` (map_server's file), or `image`, `resolution` and `origin`"
+            ),
+        )
+    };
+    let Some(image) = image else {
+        return missing("image");
+    };
+    let Some(resolution) = resolution else {
+        return missing("resolution");
+    };
+    let Some(origin) = origin else {
+        return missing("origin");
+    };
+    let resolution = positive(&field("resolution"), resolution)?;
+    let origin = point(&field("origin"), origin)?;
+    let threshold = finite(
+        &field("threshold"),
+        threshold.unwrap_or(super::schema::DEFAULT_THRESHOLD),
+    )?;
+    if !(0.0..1.0).contains(&threshold) {
+        return bad(
+            field("threshold"),
+            format!("{threshold}: an occupancy in [0, 1)"),
+        );
+    }
+    let path = dir.join(image);
+    let bytes = map::read_bytes(&path).map_err(|e| (field("image"), e.to_string()))?;
+    let grid =
+        map::decode(&path, &bytes, threshold).map_err(|e| (field("image"), e.to_string()))?;
+    files.push(FileRead {
+        hash: crate::files::Fnv1a::of(&bytes),
+        path,
+    });
+    Ok((grid, Vec::new(), resolution, origin, 0.0))
+}
+
+/// A map_server map: the YAML at `path`, and the image it names.
+fn map_server(
+    field: &str,
+    path: &Path,
+    unknown: UnknownSpec,
+    files: &mut Vec<FileRead>,
+) -> Check<MapRead> {
+    use super::map_server as ms;
+    let err = |e: ms::MapServerError| (field.to_owned(), e.to_string());
+    let text = ms::read_bytes(path).map_err(err)?;
+    let yaml = ms::parse_yaml(path, &String::from_utf8_lossy(&text)).map_err(err)?;
+    let bytes = ms::read_bytes(&yaml.image).map_err(err)?;
+    let occupancy = ms::occupancy(&yaml.image, &bytes, &yaml).map_err(err)?;
+    files.push(FileRead {
+        hash: crate::files::Fnv1a::of(&text),
+        path: path.to_owned(),
+    });
+    files.push(FileRead {
+        hash: crate::files::Fnv1a::of(&bytes),
+        path: yaml.image.clone(),
+    });
+    let [x, y, yaw] = yaml.origin;
+    let origin = within(field, v2(x, y))?;
+    Ok((
+        occupancy.obstacles(unknown == UnknownSpec::Obstacle),
+        occupancy.unknown(),
+        yaml.resolution,
+        origin,
+        yaw,
+    ))
 }
 
 /// The shortest edge or wall segment accepted, m.

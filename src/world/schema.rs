@@ -330,22 +330,89 @@ pub enum ObstacleSpec {
     /// every point within `thickness / 2` of one of its segments. Each segment is one
     /// obstacle in sensing, contacts and outputs.
     Wall { points: Vec<P2>, thickness: f64 },
-    /// An occupancy map, as ROS's map_server reads one: the PNG `image` (a path relative to
-    /// the world file), `resolution` m per pixel, `origin` the world position of the
-    /// image's lower-left corner, and a cell occupied when (255 - grey) / 255 exceeds
-    /// `threshold` (default 0.65). Its occupied cells, merged into blocks, are obstacles.
+    /// An occupancy map, as ROS's map_server reads one. Either `yaml`, a map_server YAML
+    /// file (a path relative to the world file; its `image` relative to the YAML), read
+    /// field for field as Nav2's map_server reads it; or the image itself: the PNG `image`
+    /// (relative to the world file), `resolution` m per pixel, `origin` the world position of
+    /// the image's lower-left corner, and a cell occupied when (255 - grey) / 255 exceeds
+    /// `threshold` (default 0.65). Its obstacle cells, merged into blocks, are obstacles.
+    /// Docs: docs/world-schema.md, "Map".
     Map {
-        image: String,
-        resolution: f64,
-        origin: P2,
-        #[serde(default = "default_threshold")]
-        threshold: f64,
+        /// A map_server YAML file: image, resolution, origin [x, y, yaw], negate,
+        /// occupied_thresh, free_thresh, mode (given without `image`, `resolution`,
+        /// `origin` and `threshold`).
+        #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+        yaml: Option<String>,
+        /// The image (without `yaml`).
+        #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+        image: Option<String>,
+        /// Metres per pixel (without `yaml`).
+        #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+        resolution: Option<f64>,
+        /// The image's lower-left corner in the world, m (without `yaml`).
+        #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+        origin: Option<P2>,
+        /// Occupancy above which a cell is an obstacle (without `yaml`). Default 0.65.
+        #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+        threshold: Option<f64>,
+        /// What a cell map_server calls unknown is to the robots. Default `Obstacle`.
+        #[serde(default, skip_serializing_if = "is_default")]
+        unknown: UnknownSpec,
+        /// How the game weighs the map's blocks in its obstacle term. Default `Components`.
+        #[serde(default, skip_serializing_if = "is_default")]
+        sensed: SensedSpec,
     },
 }
 
-fn default_threshold() -> f64 {
-    0.65
+/// What a map's unknown cells (map_server's -1: neither occupied nor free, or not opaque)
+/// are to the robots.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+pub enum UnknownSpec {
+    /// Obstacles: unknown is what the mapping robot never saw, and a floor's border and
+    /// the inside of its shelves are drawn unknown in real maps.
+    #[default]
+    Obstacle,
+    /// Free floor.
+    Free,
 }
+
+/// How the game's obstacle term (-beta3 sum |x - o|^2) counts a map's blocks.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+pub enum SensedSpec {
+    /// Each connected group of obstacle cells (8-connected) once, at its nearest sensed
+    /// point, as a polygon is counted: a ragged wall is one obstacle, not dozens. Every
+    /// block still constrains the strategies and is given to ORCA.
+    #[default]
+    Components,
+    /// Each block (a rectangle of cells) on its own.
+    Blocks,
+}
+
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
+
+/// An optional field written bare in a world file (`resolution: 0.05`, not
+/// `resolution: Some(0.05)`).
+mod bare {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<T: Serialize, S: Serializer>(v: &Option<T>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(v) => v.serialize(s),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Option<T>, D::Error> {
+        T::deserialize(d).map(Some)
+    }
+}
+
+/// A PNG map's default occupancy threshold.
+pub(crate) const DEFAULT_THRESHOLD: f64 = 0.65;
 
 /// The controller and its parameters (Section III of the paper).
 #[derive(Debug, Clone, Deserialize, Serialize)]

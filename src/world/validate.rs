@@ -40,7 +40,12 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
     let team = team(&f.team, f.seed)?;
     let goal = goal(&f.goal, &team.start)?;
     let reach_threshold = positive("reach_threshold", f.reach_threshold)?;
-    let (obstacles, maps, files) = super::obstacles::obstacles(&f.obstacles, dir)?;
+    let super::obstacles::Obstacles {
+        shapes: obstacles,
+        maps,
+        files,
+        groups: obstacle_groups,
+    } = super::obstacles::obstacles(&f.obstacles, dir)?;
     let (method, game, sensor) = controller(&f.controller, team.radius, s.allow_collisions)?;
     let sensor = sensing(&f.sensor, sensor)?;
     let randomize = randomize(&f.randomize)?;
@@ -63,6 +68,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         goal,
         reach_threshold,
         obstacles,
+        obstacle_groups,
         maps,
         sensor,
         method,

@@ -201,15 +201,20 @@ impl<'a> Game<'a> {
                     soft_from.add(b);
                 }
             }
-            for (k, &o) in obs.obstacles.iter().enumerate() {
+            // Every sensed obstacle point near enough constrains the strategy; the cost
+            // counts each obstacle (or group of parts) once.
+            for &o in &obs.obstacles {
                 let d2 = (o - pa).norm_squared();
-                if a == 0 || d2 <= s2 {
-                    obstacles_of.add(k);
-                    if d2 < r2 {
-                        hard.add(o);
-                    }
+                if (a == 0 || d2 <= s2) && d2 < r2 {
+                    hard.add(o);
                 }
             }
+            crate::controller::for_each_obstacle(
+                obs,
+                pa,
+                |_, d2| a == 0 || d2 <= s2,
+                |k| obstacles_of.add(k),
+            );
             neighbours.close();
             obstacles_of.close();
             hard.close();

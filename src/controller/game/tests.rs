@@ -317,3 +317,51 @@ fn shared_gradients_equal_the_plain_ones_exactly() {
     }
     assert!(compared > 10_000, "{compared} gradients compared");
 }
+
+#[test]
+fn a_group_of_obstacle_parts_is_weighed_once_at_its_nearest_point() {
+    // A wall sensed as five parts of one group, beyond the reach of any strategy (tau +
+    // alpha), and a post on its own: the game weighs the wall once, at its nearest part,
+    // so it plays as with the nearest part and the post alone.
+    let params = GameParams::default();
+    let wall: Vec<Vec2> = (0..5).map(|k| v2(1.5 + 0.2 * k as f64, 1.2)).collect();
+    let grouped = Observation {
+        position: v2(0.0, 0.0),
+        neighbours: vec![v2(-1.0, 0.3)],
+        obstacles: [wall.clone(), vec![v2(0.5, -1.6)]].concat(),
+        obstacle_groups: vec![4, 4, 4, 4, 4, 9],
+        goal: v2(10.0, 0.0),
+        ..Default::default()
+    };
+    let nearest = Observation {
+        obstacles: vec![wall[0], v2(0.5, -1.6)],
+        obstacle_groups: Vec::new(),
+        ..grouped.clone()
+    };
+    let ungrouped = Observation {
+        obstacle_groups: Vec::new(),
+        ..grouped.clone()
+    };
+    let g = Game::new(&params, &grouped);
+    let counted: Vec<Vec2> = g
+        .obstacles_of
+        .get(0)
+        .iter()
+        .map(|&k| g.obstacles[k])
+        .collect();
+    assert_eq!(counted, [wall[0], v2(0.5, -1.6)]);
+    assert_eq!(
+        g.curvature(0),
+        params.beta1 + params.beta2 - 2.0 * params.beta3
+    );
+    let decide = |obs: &Observation| {
+        let c = GameController::new(params.clone(), 0.1, 1.0);
+        use rand::SeedableRng;
+        c.decide(obs, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
+            .velocity
+    };
+    assert_eq!(decide(&grouped), decide(&nearest));
+    // Each part weighed on its own pulls the strategy elsewhere.
+    assert_ne!(decide(&grouped), decide(&ungrouped));
+    assert_eq!(Game::new(&params, &ungrouped).obstacles_of.get(0).len(), 6);
+}
