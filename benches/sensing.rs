@@ -20,6 +20,12 @@
 //!    sight (`occlusion: Obstacles`), robots hiding too, and a 64-beam LiDAR of the sensing
 //!    distance's range, in microseconds per step and against the first.
 //!
+//! 4. What a map costs, on `room_map.ron` (a PNG), Nav2's `depot.ron` and `warehouse.ron`
+//!    (map_server YAML and PGM): loading the world file (reading and decoding the image,
+//!    merging the cells, labelling the components), building a simulation (its colliders
+//!    and obstacle index), sensing per robot (at the team's positions over a run), and a
+//!    whole control step per robot-step (serial, the game deciding, 150 steps).
+//!
 //! Alternated over 15 rounds; prints the median and the fastest round, in nanoseconds per
 //! robot-observation. Under `cargo test` (no `--bench` argument) it makes one short round,
 //! as a check that it runs and that the lookups agree.
@@ -384,6 +390,84 @@ fn main() {
         println!(
             "  {name:<28} median {median:>8.1}, fastest {fastest:>8.1}, {:>5.2}x",
             median / first
+        );
+    }
+    // 4. What a map costs.
+    let maps = ["room_map.ron", "depot.ron", "warehouse.ron"];
+    let mut costs = vec![[Vec::new(), Vec::new(), Vec::new(), Vec::new()]; maps.len()];
+    for round in 0..maps.len() * rounds {
+        let k = round % maps.len();
+        let start = std::time::Instant::now();
+        let mut world = load(maps[k]);
+        costs[k][0].push(start.elapsed().as_secs_f64() * 1e3);
+        world.stop_at_goal = false;
+        let start = std::time::Instant::now();
+        let mut sim = gamenav::sim::Simulation::builder(world.clone())
+            .schedule(gamenav::sim::Schedule::Serial)
+            .steps(steps)
+            .build()
+            .unwrap();
+        costs[k][1].push(start.elapsed().as_secs_f64() * 1e3);
+        let start = std::time::Instant::now();
+        sim.run_for(steps).unwrap();
+        let robots = world.robot_count() as f64;
+        costs[k][3].push(start.elapsed().as_nanos() as f64 / 1e3 / (steps as f64 * robots));
+        // Sensing alone, at the positions the team passed through.
+        let index = (world.obstacles.len() >= sensing::OBSTACLE_INDEX_FROM)
+            .then(|| sensing::ObstacleIndex::new(&world.obstacles, world.sensor.range));
+        let positions: Vec<Vec2> = sim.positions().to_vec();
+        let velocities = vec![Vec2::zeros(); positions.len()];
+        let mut obs = gamenav::controller::Observation::default();
+        let start = std::time::Instant::now();
+        for _ in 0..repeats * 20 {
+            for i in 0..positions.len() {
+                sensing::observe_into(
+                    &positions,
+                    &velocities,
+                    &[],
+                    &world.obstacles,
+                    &world.obstacle_groups,
+                    index.as_ref(),
+                    i,
+                    world.goal.at(0.0).0,
+                    None,
+                    world.sensor.range,
+                    &mut obs,
+                );
+                std::hint::black_box(&obs);
+            }
+        }
+        costs[k][2].push(
+            start.elapsed().as_nanos() as f64 / 1e3 / (repeats * 20 * positions.len()) as f64,
+        );
+    }
+    println!(
+        "what a map costs (medians; load and build in ms, sensing and the step in microseconds):"
+    );
+    println!(
+        "  {:<14} {:>9} {:>6} {:>10} {:>8} {:>8} {:>14} {:>14}",
+        "world",
+        "cells",
+        "blocks",
+        "components",
+        "load",
+        "build",
+        "sensing/robot",
+        "step/robot-step"
+    );
+    for (k, name) in maps.iter().enumerate() {
+        let w = load(name);
+        let m = &w.maps[0];
+        println!(
+            "  {:<14} {:>9} {:>6} {:>10} {:>8.2} {:>8.2} {:>14.2} {:>14.2}",
+            name.trim_end_matches(".ron"),
+            m.grid.width * m.grid.height,
+            m.obstacles.len(),
+            m.components,
+            stats(&costs[k][0]).0,
+            stats(&costs[k][1]).0,
+            stats(&costs[k][2]).0,
+            stats(&costs[k][3]).0,
         );
     }
 }

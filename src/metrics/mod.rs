@@ -68,6 +68,9 @@ impl Metrics {
 pub struct Meter {
     cohesion: Cohesion,
     connectivity: Connectivity,
+    /// A BVH over the obstacles' boxes, for worlds with many (a map's blocks), and which
+    /// obstacles it was built for (their address and count: a run's obstacles stay put).
+    obstacle_tree: Option<(usize, usize, parry2d_f64::partitioning::Bvh)>,
     /// Whether to compute on one thread only (the same answers).
     serial: bool,
 }
@@ -101,13 +104,28 @@ impl Meter {
     ) -> Metrics {
         let (distance_to_goal, reached) =
             distance_to_goal(positions, goal, robot_goals, reach_threshold);
-        let (nearest_obstacle_mean, nearest_obstacle_min) =
-            nearest_obstacle(positions, robot_radius, obstacles);
+        let (nearest_obstacle_mean, nearest_obstacle_min) = if obstacles.len()
+            >= NEAREST_OBSTACLE_TREE_FROM
+        {
+            let key = (obstacles.as_ptr() as usize, obstacles.len());
+            if self
+                .obstacle_tree
+                .as_ref()
+                .is_none_or(|(p, n, _)| (*p, *n) != key)
+            {
+                self.obstacle_tree = Some((key.0, key.1, crate::sensing::obstacle_bvh(obstacles)));
+            }
+            let (_, _, tree) = self.obstacle_tree.as_ref().expect("built above");
+            nearest_obstacle_in(tree, positions, robot_radius, obstacles)
+        } else {
+            nearest_obstacle(positions, robot_radius, obstacles)
+        };
         let (cohesion, connectivity) = {
             let Self {
                 cohesion,
                 connectivity,
                 serial,
+                ..
             } = self;
             let parallel = !*serial;
             if positions.len() >= PARALLEL_METRICS_FROM && parallel {
@@ -176,6 +194,48 @@ pub fn distance_to_goal(
 const PARALLEL_METRICS_FROM: usize = 500;
 
 pub use crate::geom::centroid;
+
+/// Obstacles from which the nearest-obstacle metric searches a BVH rather than checking
+/// each (the same answer).
+const NEAREST_OBSTACLE_TREE_FROM: usize = 64;
+
+/// [`nearest_obstacle`] through `tree`, a BVH over `obstacles`' boxes: the same minimum per
+/// robot (a box not holding the robot is searched only if nearer than the best so far, and a
+/// shape is never nearer than its box), so the same answer.
+pub fn nearest_obstacle_in(
+    tree: &parry2d_f64::partitioning::Bvh,
+    positions: &[Vec2],
+    robot_radius: f64,
+    obstacles: &[Shape],
+) -> (f64, f64) {
+    if obstacles.is_empty() || positions.is_empty() {
+        return (f64::INFINITY, f64::INFINITY);
+    }
+    let mut sum = 0.0;
+    let mut min = f64::INFINITY;
+    for p in positions {
+        use parry2d_f64::query::PointQuery;
+        let q = crate::geom::pv(*p);
+        let nearest = tree
+            .find_best(
+                f64::INFINITY,
+                |node, _| {
+                    let aabb = node.aabb();
+                    if aabb.contains_local_point(q) {
+                        f64::NEG_INFINITY
+                    } else {
+                        aabb.distance_to_local_point(q, true)
+                    }
+                },
+                |k, _| Some(obstacles[k as usize].signed_distance(*p)),
+            )
+            .map_or(f64::INFINITY, |(_, d)| d);
+        let d = nearest - robot_radius;
+        sum += d;
+        min = min.min(d);
+    }
+    (sum / positions.len() as f64, min)
+}
 
 /// Mean and minimum over robots of the surface-to-surface distance to the nearest obstacle.
 pub fn nearest_obstacle(positions: &[Vec2], robot_radius: f64, obstacles: &[Shape]) -> (f64, f64) {

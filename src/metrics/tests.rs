@@ -262,3 +262,50 @@ fn cohesion_of_a_triangle() {
     let t = vec![v2(0.0, 0.0), v2(1.0, 0.0), v2(0.5, 3f64.sqrt() / 2.0)];
     assert!((cohesion(&t) - 1.0).abs() < 1e-12);
 }
+
+#[test]
+fn the_nearest_obstacle_through_a_bvh_is_the_nearest_of_all() {
+    use crate::geom::Shape;
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    for trial in 0..20 {
+        // Blocks, rotated rectangles and disks, some overlapping, and robots anywhere
+        // (inside obstacles too).
+        let obstacles: Vec<Shape> = (0..100 + trial * 10)
+            .map(|k| {
+                let center =
+                    crate::geom::v2(rng.random_range(0.0..30.0), rng.random_range(0.0..20.0));
+                match k % 3 {
+                    0 => Shape::Block {
+                        center,
+                        half_extents: crate::geom::v2(
+                            rng.random_range(0.05..2.0),
+                            rng.random_range(0.05..0.5),
+                        ),
+                    },
+                    1 => Shape::Rect {
+                        center,
+                        half_extents: crate::geom::v2(
+                            rng.random_range(0.05..1.0),
+                            rng.random_range(0.05..1.0),
+                        ),
+                        angle: rng.random_range(0.0..3.0),
+                    },
+                    _ => Shape::Disk {
+                        center,
+                        radius: rng.random_range(0.05..0.8),
+                    },
+                }
+            })
+            .collect();
+        let positions: Vec<crate::geom::Vec2> = (0..50)
+            .map(|_| crate::geom::v2(rng.random_range(-5.0..35.0), rng.random_range(-5.0..25.0)))
+            .collect();
+        let tree = crate::sensing::obstacle_bvh(&obstacles);
+        assert_eq!(
+            nearest_obstacle_in(&tree, &positions, 0.25, &obstacles),
+            nearest_obstacle(&positions, 0.25, &obstacles),
+            "trial {trial}"
+        );
+    }
+}
