@@ -25,10 +25,7 @@ macro_rules! say {
 struct BadArgument(String);
 
 fn parse_method(s: &str) -> Result<Method, String> {
-    Method::parse(s).ok_or_else(|| {
-        let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
-        format!("unknown method {s:?}; known: {}", known.join(", "))
-    })
+    Method::parse(s).ok_or_else(|| format!("unknown method {s:?}; known: {}", Method::known()))
 }
 
 fn parse_noise(s: &str) -> Result<f64, String> {

@@ -4,11 +4,14 @@
 //! [`Observation`] and is unit-tested without physics.
 
 pub mod baselines;
+pub mod cbf;
 /// The random source a controller draws from (rand's), re-exported so that a controller
 /// written outside the crate needs no dependency but gamenav.
 pub use rand::RngCore;
 pub mod game;
+pub mod hrvo;
 pub mod orca;
+pub mod social_force;
 
 use crate::geom::Vec2;
 
@@ -106,6 +109,12 @@ pub trait Diagnostics: std::any::Any + Send + Sync + std::fmt::Debug {
     fn estimates(&self) -> Option<&[Vec2]> {
         None
     }
+
+    /// The report of the controller this one wraps, if it wraps one (the CBF filter's
+    /// wraps its method's): [`Decision::diagnostics`] looks through it.
+    fn inner(&self) -> Option<&dyn Diagnostics> {
+        None
+    }
 }
 
 /// A controller's answer for one robot.
@@ -131,8 +140,14 @@ impl Decision {
 
     /// The method's diagnostics, if it reported diagnostics of type `T`.
     pub fn diagnostics<T: Diagnostics>(&self) -> Option<&T> {
-        let d: &dyn std::any::Any = self.report.as_deref()?;
-        d.downcast_ref::<T>()
+        let mut d: &dyn Diagnostics = self.report.as_deref()?;
+        loop {
+            let any: &dyn std::any::Any = d;
+            if let Some(t) = any.downcast_ref::<T>() {
+                return Some(t);
+            }
+            d = d.inner()?;
+        }
     }
 }
 
@@ -212,9 +227,9 @@ pub trait TeamController: Send {
     }
 }
 
-/// The methods a world file or the command line can name.
+/// The built-in controllers a [`Method`] runs (unfiltered).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Method {
+pub enum Base {
     /// The paper's full game.
     Game,
     /// The game with beta2 = 0.
@@ -228,11 +243,84 @@ pub enum Method {
     /// ORCA (van den Berg et al. 2011) through dodgy_2d: the standard communication-free
     /// collision avoidance, heading for the goal at full speed.
     Orca,
+    /// The social force model (Helbing and Molnar 1995, [`social_force`]).
+    SocialForce,
+    /// HRVO, the hybrid reciprocal velocity obstacle (Snape et al. 2011, [`hrvo`]).
+    Hrvo,
 }
 
+impl Base {
+    /// Every base, in the order tables list them.
+    pub const ALL: [Base; 8] = [
+        Base::Game,
+        Base::GameNoCohesion,
+        Base::GameNoObstacle,
+        Base::Greedy,
+        Base::Random,
+        Base::Orca,
+        Base::Hrvo,
+        Base::SocialForce,
+    ];
+
+    /// The base's name, and the name filtered by the CBF safety filter.
+    fn names(self) -> (&'static str, &'static str) {
+        match self {
+            Base::Game => ("game", "game+cbf"),
+            Base::GameNoCohesion => ("game-no-cohesion", "game-no-cohesion+cbf"),
+            Base::GameNoObstacle => ("game-no-obstacle", "game-no-obstacle+cbf"),
+            Base::Greedy => ("greedy", "greedy+cbf"),
+            Base::Random => ("random", "random+cbf"),
+            Base::Orca => ("orca", "orca+cbf"),
+            Base::SocialForce => ("social-force", "social-force+cbf"),
+            Base::Hrvo => ("hrvo", "hrvo+cbf"),
+        }
+    }
+}
+
+/// The methods a world file or the command line can name: a built-in controller, alone
+/// (`game`) or wrapped in the CBF safety filter (`game+cbf`, [`cbf::CbfFilter`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Method {
+    /// The controller.
+    pub base: Base,
+    /// Wrapped in the CBF safety filter.
+    pub cbf: bool,
+}
+
+#[allow(non_upper_case_globals)]
 impl Method {
-    /// Every method, in the order tables list them.
-    pub const ALL: [Method; 6] = [
+    /// The paper's full game.
+    pub const Game: Method = Method::of(Base::Game);
+    /// The game with beta2 = 0.
+    pub const GameNoCohesion: Method = Method::of(Base::GameNoCohesion);
+    /// The game with beta3 = 0.
+    pub const GameNoObstacle: Method = Method::of(Base::GameNoObstacle);
+    /// Straight towards the goal, within the game's collision-free strategy set.
+    pub const Greedy: Method = Method::of(Base::Greedy);
+    /// A random direction each step, within the game's collision-free strategy set.
+    pub const Random: Method = Method::of(Base::Random);
+    /// ORCA.
+    pub const Orca: Method = Method::of(Base::Orca);
+    /// The social force model.
+    pub const SocialForce: Method = Method::of(Base::SocialForce);
+    /// HRVO.
+    pub const Hrvo: Method = Method::of(Base::Hrvo);
+
+    /// `base` unfiltered.
+    pub const fn of(base: Base) -> Method {
+        Method { base, cbf: false }
+    }
+
+    /// This method wrapped in the CBF safety filter.
+    pub const fn filtered(self) -> Method {
+        Method {
+            base: self.base,
+            cbf: true,
+        }
+    }
+
+    /// The paper's five methods and ORCA: the default evaluation's.
+    pub const PAPER_AND_ORCA: [Method; 6] = [
         Method::Game,
         Method::GameNoCohesion,
         Method::GameNoObstacle,
@@ -241,63 +329,153 @@ impl Method {
         Method::Orca,
     ];
 
+    /// Every unfiltered method, in the order tables list them (each may also be named with
+    /// `+cbf`).
+    pub const ALL: [Method; 8] = [
+        Method::Game,
+        Method::GameNoCohesion,
+        Method::GameNoObstacle,
+        Method::Greedy,
+        Method::Random,
+        Method::Orca,
+        Method::Hrvo,
+        Method::SocialForce,
+    ];
+
     /// The method's name in world files, on the command line and in outputs.
     pub fn name(self) -> &'static str {
-        match self {
-            Method::Game => "game",
-            Method::GameNoCohesion => "game-no-cohesion",
-            Method::GameNoObstacle => "game-no-obstacle",
-            Method::Greedy => "greedy",
-            Method::Random => "random",
-            Method::Orca => "orca",
-        }
+        let (plain, filtered) = self.base.names();
+        if self.cbf { filtered } else { plain }
     }
 
-    /// The method called `name`.
+    /// The method called `name`: a base's name, or one followed by `+cbf`.
     pub fn parse(name: &str) -> Option<Method> {
-        Method::ALL.into_iter().find(|m| m.name() == name)
+        let (base, cbf) = match name.strip_suffix("+cbf") {
+            Some(base) => (base, true),
+            None => (name, false),
+        };
+        let base = Base::ALL.into_iter().find(|b| b.names().0 == base)?;
+        Some(Method { base, cbf })
+    }
+
+    /// The names [`Method::parse`] knows, for messages.
+    pub fn known() -> String {
+        let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+        format!(
+            "{}, each also as NAME+cbf (the CBF safety filter)",
+            names.join(", ")
+        )
     }
 
     /// The controller this method runs with the game parameters `params` (the baselines
-    /// use alpha and tau; ORCA its defaults with radius tau / 2), heading for its target within
-    /// `control_period` s at up to `max_speed` m/s.
+    /// use alpha and tau; ORCA its defaults with radius tau / 2, the social force and the
+    /// CBF filter theirs for tau), heading for its target within `control_period` s at up
+    /// to `max_speed` m/s, the filter bounding accelerations by `max_acceleration` m/s^2.
     pub fn controller_for(
         self,
         params: &game::GameParams,
         control_period: f64,
         max_speed: f64,
     ) -> Box<dyn Controller> {
+        self.controller_with(
+            params,
+            &MethodParams::for_tau(params.tau),
+            control_period,
+            max_speed,
+            f64::INFINITY,
+        )
+    }
+
+    /// [`Method::controller_for`] with the social force's and the filter's parameters
+    /// `more` and the actuator's acceleration bound.
+    pub fn controller_with(
+        self,
+        params: &game::GameParams,
+        more: &MethodParams,
+        control_period: f64,
+        max_speed: f64,
+        max_acceleration: f64,
+    ) -> Box<dyn Controller> {
+        let base = Method::of(self.base);
         let game = |params: game::GameParams| -> Box<dyn Controller> {
             Box::new(game::GameController {
-                name: self.name(),
+                name: base.name(),
                 ..game::GameController::new(params, control_period, max_speed)
             })
         };
-        match self {
-            Method::Game => game(params.clone()),
-            Method::GameNoCohesion => game(game::GameParams {
+        let inner: Box<dyn Controller> = match self.base {
+            Base::Game => game(params.clone()),
+            Base::GameNoCohesion => game(game::GameParams {
                 beta2: 0.0,
                 ..params.clone()
             }),
-            Method::GameNoObstacle => game(game::GameParams {
+            Base::GameNoObstacle => game(game::GameParams {
                 beta3: 0.0,
                 ..params.clone()
             }),
-            Method::Greedy => Box::new(baselines::Greedy {
+            Base::Greedy => Box::new(baselines::Greedy {
                 params: params.clone(),
                 control_period,
                 max_speed,
             }),
-            Method::Random => Box::new(baselines::RandomWalk {
+            Base::Random => Box::new(baselines::RandomWalk {
                 params: params.clone(),
                 control_period,
                 max_speed,
             }),
-            Method::Orca => Box::new(orca::Orca::new(
+            Base::Orca => Box::new(orca::Orca::new(
                 orca::OrcaParams::for_tau(params.tau),
                 control_period,
                 max_speed,
             )),
+            Base::SocialForce => Box::new(social_force::SocialForce {
+                params: more.social_force,
+                control_period,
+                max_speed,
+            }),
+            Base::Hrvo => Box::new(hrvo::Hrvo {
+                params: more.hrvo,
+                control_period,
+                max_speed,
+            }),
+        };
+        if self.cbf {
+            Box::new(cbf::CbfFilter::new(
+                inner,
+                more.cbf,
+                control_period,
+                max_speed,
+                max_acceleration,
+            ))
+        } else {
+            inner
+        }
+    }
+}
+
+/// The parameters of the methods that have their own beyond the game's (the world file's
+/// `controller.social_force` and `controller.cbf`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MethodParams {
+    pub social_force: social_force::SocialForceParams,
+    pub hrvo: hrvo::HrvoParams,
+    pub cbf: cbf::CbfParams,
+}
+
+impl MethodParams {
+    /// Both methods' defaults for the collision distance `tau` (agent radius tau / 2, the
+    /// filter's safe distances tau and tau / 2).
+    pub fn for_tau(tau: f64) -> Self {
+        Self {
+            social_force: social_force::SocialForceParams {
+                radius: tau / 2.0,
+                ..Default::default()
+            },
+            hrvo: hrvo::HrvoParams {
+                radius: tau / 2.0,
+                ..Default::default()
+            },
+            cbf: cbf::CbfParams::for_tau(tau),
         }
     }
 }

@@ -25,18 +25,33 @@ fn register_font() {
 }
 
 /// The paper's colours: full approach black, beta2 = 0 green, beta3 = 0 red, noise blue,
-/// random black (dashed), greedy purple (dashed); ORCA (not in the paper) orange; a
-/// controller of the library's user teal.
+/// random black (dashed), greedy purple (dashed); ORCA (not in the paper) orange, HRVO magenta, the
+/// social force brown; a controller of the library's user teal. A method in the CBF safety filter
+/// is drawn in its method's colour, lighter and dashed.
 fn style(c: &Config) -> (RGBColor, bool) {
-    match (c.builtin(), c.noise > 0.0) {
-        (Some(Method::Game), false) => (BLACK, false),
-        (Some(Method::Game), true) => (RGBColor(30, 90, 230), false),
-        (Some(Method::GameNoCohesion), _) => (RGBColor(20, 160, 40), true),
-        (Some(Method::GameNoObstacle), _) => (RGBColor(220, 30, 30), true),
-        (Some(Method::Random), _) => (RGBColor(90, 90, 90), true),
-        (Some(Method::Greedy), _) => (RGBColor(110, 0, 180), true),
-        (Some(Method::Orca), _) => (RGBColor(240, 140, 0), false),
-        (None, _) => (RGBColor(0, 150, 150), false),
+    use crate::controller::Base;
+    let Some(m) = c.builtin() else {
+        return (RGBColor(0, 150, 150), false);
+    };
+    let (colour, dashed) = match (m.base, c.noise > 0.0) {
+        (Base::Game, false) => (BLACK, false),
+        (Base::Game, true) => (RGBColor(30, 90, 230), false),
+        (Base::GameNoCohesion, _) => (RGBColor(20, 160, 40), true),
+        (Base::GameNoObstacle, _) => (RGBColor(220, 30, 30), true),
+        (Base::Random, _) => (RGBColor(90, 90, 90), true),
+        (Base::Greedy, _) => (RGBColor(110, 0, 180), true),
+        (Base::Orca, _) => (RGBColor(240, 140, 0), false),
+        (Base::SocialForce, _) => (RGBColor(140, 80, 30), false),
+        (Base::Hrvo, _) => (RGBColor(200, 60, 160), false),
+    };
+    if m.cbf {
+        let light = |v: u8| (v as u16 + (255 - v as u16) * 2 / 5) as u8;
+        (
+            RGBColor(light(colour.0), light(colour.1), light(colour.2)),
+            true,
+        )
+    } else {
+        (colour, dashed)
     }
 }
 

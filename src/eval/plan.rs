@@ -201,7 +201,7 @@ impl Config {
 /// The default evaluation: the paper's five methods and ORCA without noise, and the game
 /// with 10% noise (the paper's evaluation plus ORCA).
 pub fn paper_configs() -> Vec<Config> {
-    let mut c: Vec<Config> = Method::ALL
+    let mut c: Vec<Config> = Method::PAPER_AND_ORCA
         .iter()
         .map(|&m| Config::method(m, 0.0))
         .collect();

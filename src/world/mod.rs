@@ -227,6 +227,9 @@ pub struct World {
     /// The method the world names (the command line may replace it).
     pub method: Method,
     pub game: GameParams,
+    /// The social force's and the CBF safety filter's parameters (`controller.social_force`,
+    /// `controller.cbf`).
+    pub method_params: crate::controller::MethodParams,
     /// Ranges of randomised instances.
     pub randomize: Randomize,
     /// The gate line whose crossings are counted ([`crate::navigation`]), if any.
@@ -738,14 +741,27 @@ impl crate::controller::Method {
     /// control period and speed limit). With differential-drive robots, ORCA's agent radius
     /// grows by the tracking law's margin ([`crate::kinematics::orca_margin`]).
     pub fn controller(self, world: &World) -> Box<dyn crate::controller::Controller> {
+        use crate::controller::{Base, cbf::CbfFilter, orca};
         let (period, speed) = (world.control_period, world.team.max_speed);
-        match (self, world.team.kinematics.differential()) {
-            (crate::controller::Method::Orca, Some(drive)) => {
-                let mut params = crate::controller::orca::OrcaParams::for_tau(world.game.tau);
+        let accel = world.team.max_acceleration;
+        match (self.base, world.team.kinematics.differential()) {
+            (Base::Orca, Some(drive)) => {
+                let mut params = orca::OrcaParams::for_tau(world.game.tau);
                 params.radius += crate::kinematics::orca_margin(drive, period);
-                Box::new(crate::controller::orca::Orca::new(params, period, speed))
+                let orca = Box::new(orca::Orca::new(params, period, speed));
+                if self.cbf {
+                    Box::new(CbfFilter::new(
+                        orca,
+                        world.method_params.cbf,
+                        period,
+                        speed,
+                        accel,
+                    ))
+                } else {
+                    orca
+                }
             }
-            _ => self.controller_for(&world.game, period, speed),
+            _ => self.controller_with(&world.game, &world.method_params, period, speed, accel),
         }
     }
 }

@@ -461,6 +461,60 @@ pub struct ControllerSpec {
     /// `Velocity`. (With a team goal every player has the team's goal, as in the paper.)
     #[serde(default)]
     pub neighbour_goals: NeighbourGoalsSpec,
+    /// The social force model's parameters (`method: "social-force"`); each field
+    /// optional, Helbing and Molnar's values by default.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub social_force: SocialForceSpec,
+    /// The CBF safety filter's parameters (methods named `NAME+cbf`); each optional.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub cbf: CbfSpec,
+}
+
+/// `controller.social_force`: the social force model's parameters
+/// (`controller::social_force::SocialForceParams`, whose defaults apply to fields left out).
+#[derive(Debug, Clone, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SocialForceSpec {
+    /// Relaxation time tau, s (> 0). Default 0.5.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub relaxation_time: Option<f64>,
+    /// Neighbour repulsion strength V0, m^2/s^2 (>= 0). Default 2.1.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub neighbour_strength: Option<f64>,
+    /// Neighbour repulsion range sigma, m (> 0). Default 0.3.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub neighbour_range: Option<f64>,
+    /// Obstacle repulsion strength U0, m^2/s^2 (>= 0). Default 10.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub obstacle_strength: Option<f64>,
+    /// Obstacle repulsion range R, m (> 0). Default 0.2.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub obstacle_range: Option<f64>,
+    /// Field of view 2 phi, degrees, in (0, 360]. Default 200.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub fov_deg: Option<f64>,
+    /// Weight of a push from outside the field of view, in [0, 1]. Default 0.5.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub outside_weight: Option<f64>,
+    /// Largest random acceleration, m/s^2 (>= 0). Default 0.1.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub fluctuation: Option<f64>,
+}
+
+/// `controller.cbf`: the CBF safety filter's parameters (`controller::cbf::CbfParams`).
+#[derive(Debug, Clone, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CbfSpec {
+    /// The barrier's rate gamma, 1/s (> 0). Default 2.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub gamma: Option<f64>,
+    /// Safe distance between robot centres, m (>= 0). Default the collision distance tau.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub robot_distance: Option<f64>,
+    /// Safe distance from a robot's centre to an obstacle's boundary, m (>= 0). Default
+    /// tau / 2.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "bare")]
+    pub obstacle_distance: Option<f64>,
 }
 
 /// How a robot models its neighbours' goals when every robot has its own.

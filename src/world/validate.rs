@@ -47,6 +47,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         groups: obstacle_groups,
     } = super::obstacles::obstacles(&f.obstacles, dir)?;
     let (method, game, sensor) = controller(&f.controller, team.radius, s.allow_collisions)?;
+    let method_params = method_params(&f.controller, game.tau)?;
     let sensor = sensing(&f.sensor, sensor)?;
     let randomize = randomize(&f.randomize)?;
     check_start(&team, &obstacles)?;
@@ -73,6 +74,7 @@ pub fn validate_in(f: WorldFile, default_name: &str, dir: &Path) -> Check<World>
         sensor,
         method,
         game,
+        method_params,
         randomize,
         gate,
         instance: None,
@@ -258,10 +260,9 @@ fn controller(
     allow_collisions: bool,
 ) -> Check<(Method, GameParams, Sensor)> {
     let Some(method) = Method::parse(&c.method) else {
-        let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
         return bad(
             "controller.method",
-            format!("unknown method {:?}; known: {}", c.method, known.join(", ")),
+            format!("unknown method {:?}; known: {}", c.method, Method::known()),
         );
     };
     let game = game_params(c)?;
@@ -295,6 +296,99 @@ fn controller(
         );
     }
     Ok((method, game, sensor))
+}
+
+/// The social force's and the CBF filter's parameters, each given one in its range.
+fn method_params(c: &ControllerSpec, tau: f64) -> Check<crate::controller::MethodParams> {
+    let mut m = crate::controller::MethodParams::for_tau(tau);
+    let sf = &c.social_force;
+    let set = |field: &str, v: Option<f64>, default: f64, ok: &dyn Fn(f64) -> bool, range: &str| {
+        match v {
+            None => Ok(default),
+            Some(x) if x.is_finite() && ok(x) => Ok(x),
+            Some(x) => bad(
+                format!("controller.{field}"),
+                format!("{}: must be {range}", crate::text::fmt_err(x)),
+            ),
+        }
+    };
+    let pos = |x: f64| x > 0.0;
+    let nonneg = |x: f64| x >= 0.0;
+    let p = &mut m.social_force;
+    p.relaxation_time = set(
+        "social_force.relaxation_time",
+        sf.relaxation_time,
+        p.relaxation_time,
+        &pos,
+        "positive",
+    )?;
+    p.neighbour_strength = set(
+        "social_force.neighbour_strength",
+        sf.neighbour_strength,
+        p.neighbour_strength,
+        &nonneg,
+        "zero or positive",
+    )?;
+    p.neighbour_range = set(
+        "social_force.neighbour_range",
+        sf.neighbour_range,
+        p.neighbour_range,
+        &pos,
+        "positive",
+    )?;
+    p.obstacle_strength = set(
+        "social_force.obstacle_strength",
+        sf.obstacle_strength,
+        p.obstacle_strength,
+        &nonneg,
+        "zero or positive",
+    )?;
+    p.obstacle_range = set(
+        "social_force.obstacle_range",
+        sf.obstacle_range,
+        p.obstacle_range,
+        &pos,
+        "positive",
+    )?;
+    p.fov_deg = set(
+        "social_force.fov_deg",
+        sf.fov_deg,
+        p.fov_deg,
+        &|x| x > 0.0 && x <= 360.0,
+        "in (0, 360]",
+    )?;
+    p.outside_weight = set(
+        "social_force.outside_weight",
+        sf.outside_weight,
+        p.outside_weight,
+        &|x| (0.0..=1.0).contains(&x),
+        "in [0, 1]",
+    )?;
+    p.fluctuation = set(
+        "social_force.fluctuation",
+        sf.fluctuation,
+        p.fluctuation,
+        &nonneg,
+        "zero or positive",
+    )?;
+    let f = &c.cbf;
+    let q = &mut m.cbf;
+    q.gamma = set("cbf.gamma", f.gamma, q.gamma, &pos, "positive")?;
+    q.robot_distance = set(
+        "cbf.robot_distance",
+        f.robot_distance,
+        q.robot_distance,
+        &nonneg,
+        "zero or positive",
+    )?;
+    q.obstacle_distance = set(
+        "cbf.obstacle_distance",
+        f.obstacle_distance,
+        q.obstacle_distance,
+        &nonneg,
+        "zero or positive",
+    )?;
+    Ok(m)
 }
 
 /// The game's parameters, each in its range.
