@@ -10,10 +10,11 @@
 //! velocity obstacle (apex v_j) on the other side: the hybrid that removes RVO's
 //! reciprocal dance. Overlapping robots get a half-plane through (v + v_j) / 2 instead.
 //!
-//! The HRVO library has no static obstacles; here each sensed obstacle (an obstacle of
-//! parts once, at its nearest part) within `obstacle_horizon` s at full speed is a still
-//! agent of radius 0: a plain velocity obstacle with apex 0 (a still obstacle shares no
-//! responsibility).
+//! The HRVO library has no static obstacles; here each sensed obstacle within
+//! `obstacle_horizon` s at full speed (every part of an obstacle of parts) is a still
+//! obstacle: a plain velocity obstacle with apex 0 (a still obstacle shares no
+//! responsibility), the cone of its shape's tangents from the robot widened by the robot's
+//! radius.
 //!
 //! The new velocity is the candidate nearest the preferred velocity that lies outside
 //! every obstacle: the preferred velocity, its projections onto every leg, the legs'
@@ -21,8 +22,8 @@
 //! in some obstacle, the library's rule: the candidate whose first obstacle met (nearest
 //! neighbour first) is the farthest.
 
-use super::{Controller, Decision, Observation, for_each_obstacle};
-use crate::geom::Vec2;
+use super::{Controller, Decision, Observation};
+use crate::geom::{Shape, Vec2};
 
 /// HRVO's parameters (the HRVO library's, with the agent radius the world's tau / 2).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,7 +32,8 @@ pub struct HrvoParams {
     pub radius: f64,
     /// Most neighbours considered, the nearest. Default 10 (the library's examples).
     pub max_neighbours: usize,
-    /// How far ahead a still obstacle counts, s at full speed. Default 2.
+    /// How far ahead a still obstacle counts, s at full speed: only the part of it within
+    /// r + max speed x this of the robot (ORCA's obstacle horizon). Default 1.
     pub obstacle_horizon: f64,
 }
 
@@ -40,7 +42,7 @@ impl Default for HrvoParams {
         Self {
             radius: 0.3,
             max_neighbours: 10,
-            obstacle_horizon: 2.0,
+            obstacle_horizon: 1.0,
         }
     }
 }
@@ -60,6 +62,7 @@ fn det(a: Vec2, b: Vec2) -> f64 {
 
 impl VelocityObstacle {
     /// Whether `v` lies strictly inside.
+    #[inline]
     pub fn contains(&self, v: Vec2) -> bool {
         let d = v - self.apex;
         det(self.side2, d) < 0.0 && det(self.side1, d) > 0.0
@@ -97,24 +100,94 @@ impl VelocityObstacle {
 
     /// The velocity obstacle of a still point `q` to a robot of radius `r` at `p`.
     pub fn still(p: Vec2, q: Vec2, r: f64) -> Self {
+        Self::of_points(p, q, &[], r)
+    }
+
+    /// The velocity obstacle of the still obstacle `shape` to a robot of radius `r` at `p`,
+    /// `q` the shape's point nearest `p`: the cone of the shape's tangents from `p`, each
+    /// side widened by the robot's radius (a disk's exactly, other shapes' through their
+    /// outline's vertices); a half-plane when the robot touches it.
+    ///
+    /// Only the part of the shape within `reach` of `p` counts (what the robot could meet
+    /// within the obstacle horizon): the outline's edges are clipped to that disk.
+    pub fn of_shape(p: Vec2, shape: &Shape, q: Vec2, r: f64, reach: f64) -> Self {
+        if let Shape::Disk { center, radius } = shape {
+            return Self::of_points(p, *center, &[], radius + r);
+        }
+        let outline = shape.outline(8);
+        let mut points = Vec::with_capacity(outline.len() + 4);
+        for edge in outline.windows(2) {
+            if let Some((a, b)) = clip(edge[0], edge[1], p, reach) {
+                points.push(a);
+                points.push(b);
+            }
+        }
+        Self::of_points(p, q, &points, r)
+    }
+
+    /// The cone from the origin of the velocities towards `q` or any of `points` from `p`,
+    /// each widened by `r`; a half-plane when one is within `r` or the cone would open to
+    /// half the plane.
+    fn of_points(p: Vec2, q: Vec2, points: &[Vec2], r: f64) -> Self {
         let rel = q - p;
         let dist = rel.norm();
-        if dist <= r {
+        let half_plane = || {
             let n = Vec2::new(rel.y, -rel.x) / dist.max(1e-12);
-            return Self {
+            Self {
                 apex: Vec2::zeros(),
                 side1: n,
                 side2: -n,
-            };
+            }
+        };
+        if dist <= r {
+            return half_plane();
         }
-        let angle = rel.y.atan2(rel.x);
-        let opening = (r / dist).asin();
+        let u = rel / dist;
+        let (mut lo, mut hi) = (-(r / dist).asin(), (r / dist).asin());
+        for &v in points {
+            let d = v - p;
+            let n = d.norm();
+            if n <= r {
+                return half_plane();
+            }
+            let angle = det(u, d).atan2(u.dot(&d));
+            let widen = (r / n).asin();
+            lo = lo.min(angle - widen);
+            hi = hi.max(angle + widen);
+        }
+        if hi - lo >= std::f64::consts::PI {
+            return half_plane();
+        }
+        let turn = |a: f64| Vec2::new(u.x * a.cos() - u.y * a.sin(), u.x * a.sin() + u.y * a.cos());
         Self {
             apex: Vec2::zeros(),
-            side1: Vec2::new((angle - opening).cos(), (angle - opening).sin()),
-            side2: Vec2::new((angle + opening).cos(), (angle + opening).sin()),
+            side1: turn(lo),
+            side2: turn(hi),
         }
     }
+}
+
+/// The part of the segment a-b within `reach` of `p`, if any.
+fn clip(a: Vec2, b: Vec2, p: Vec2, reach: f64) -> Option<(Vec2, Vec2)> {
+    // |a + t (b - a) - p|^2 = reach^2: t^2 |d|^2 + 2 t (a - p).d + |a - p|^2 - reach^2 = 0.
+    let d = b - a;
+    let f = a - p;
+    let (qa, qb, qc) = (
+        d.norm_squared(),
+        2.0 * f.dot(&d),
+        f.norm_squared() - reach * reach,
+    );
+    if qa < 1e-24 {
+        return (qc <= 0.0).then_some((a, a));
+    }
+    let disc = qb * qb - 4.0 * qa * qc;
+    if disc < 0.0 {
+        return None;
+    }
+    let root = disc.sqrt();
+    let (t0, t1) = ((-qb - root) / (2.0 * qa), (-qb + root) / (2.0 * qa));
+    let (t0, t1) = (t0.max(0.0), t1.min(1.0));
+    (t0 <= t1).then(|| (a + d * t0, a + d * t1))
 }
 
 /// The velocity nearest `preferred` within `max_speed` outside every obstacle of `vos`
@@ -241,15 +314,17 @@ impl Hrvo {
             })
             .collect();
         let reach = r + self.max_speed * self.params.obstacle_horizon;
-        for_each_obstacle(
-            obs,
-            p,
-            |_, d2| d2 <= reach * reach,
-            |k| {
-                let q = obs.obstacles[k];
-                vos.push(((q - p).norm_squared(), VelocityObstacle::still(p, q, r)));
-            },
-        );
+        for (k, &q) in obs.obstacles.iter().enumerate() {
+            let d2 = (q - p).norm_squared();
+            if d2 > reach * reach {
+                continue;
+            }
+            let vo = match obs.obstacle_shapes.get(k) {
+                Some(shape) => VelocityObstacle::of_shape(p, shape, q, r, reach),
+                None => VelocityObstacle::still(p, q, r),
+            };
+            vos.push((d2, vo));
+        }
         vos.sort_by(|a, b| a.0.total_cmp(&b.0));
         vos.into_iter().map(|(_, vo)| vo).collect()
     }
@@ -299,6 +374,50 @@ mod tests {
         let v = choose(v2(1.0, 0.0), 1.0, &[vo]);
         assert!((v.norm() - s.cos()).abs() < 1e-9, "{v:?}");
         assert!((v.y.abs() - s.cos() * s.sin()).abs() < 1e-9, "{v:?}");
+    }
+
+    #[test]
+    fn a_block_ahead_gives_the_cone_of_its_corners_widened_by_the_radius() {
+        // A 2 x 2 m block centred 3 m ahead: its near corners at (2, +-1), far ones at
+        // (4, +-1); the widest are the near corners, at atan(1/2) each side, widened by
+        // asin(0.3 / |(2, 1)|).
+        let block = Shape::Block {
+            center: v2(3.0, 0.0),
+            half_extents: v2(1.0, 1.0),
+        };
+        let vo = VelocityObstacle::of_shape(v2(0.0, 0.0), &block, v2(2.0, 0.0), 0.3, 10.0);
+        let half = 0.5f64.atan() + (0.3 / 5f64.sqrt()).asin();
+        assert!(
+            (vo.side2.y.atan2(vo.side2.x) - half).abs() < 1e-12,
+            "{vo:?}"
+        );
+        assert!(
+            (vo.side1.y.atan2(vo.side1.x) + half).abs() < 1e-12,
+            "{vo:?}"
+        );
+        // A velocity at its corner's direction is blocked; one beyond the widened side free.
+        assert!(vo.contains(v2(2.0, 1.0) * 0.3));
+        assert!(!vo.contains(v2(half.cos(), half.sin() + 0.01)));
+        // Touching: a half-plane that forbids moving towards the block.
+        let touching = VelocityObstacle::of_shape(v2(1.8, 0.0), &block, v2(2.0, 0.0), 0.3, 10.0);
+        assert!(touching.contains(v2(0.1, 0.5)));
+        assert!(!touching.contains(v2(-0.1, 0.5)));
+        // Beside a long wall only its part within reach counts: 1 m to its side, reach 1.3
+        // m, the wall's near part spans up to atan2(1, sqrt(1.3^2 - 1)) from straight ahead.
+        let wall = Shape::Wall {
+            a: v2(-10.0, 1.0),
+            b: v2(10.0, 1.0),
+            half_thickness: 0.0,
+        };
+        let vo = VelocityObstacle::of_shape(v2(0.0, 0.0), &wall, v2(0.0, 1.0), 0.3, 1.3);
+        let far = 1.0f64.atan2((1.3f64 * 1.3 - 1.0).sqrt());
+        let widen = (0.3f64 / 1.3).asin();
+        assert!(
+            (vo.side1.y.atan2(vo.side1.x) - (far - widen)).abs() < 1e-9,
+            "{vo:?}"
+        );
+        // Straight ahead along the wall is free.
+        assert!(!vo.contains(v2(1.0, 0.0)));
     }
 
     #[test]
