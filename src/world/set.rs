@@ -296,6 +296,10 @@ mod tests {
         apply_to_text(WORLD, Path::new("w.ron"), &pairs)
     }
 
+    fn gamenav_method_params(tau: f64) -> crate::controller::MethodParams {
+        crate::controller::MethodParams::for_tau(tau)
+    }
+
     #[test]
     fn a_setting_changes_that_field_alone() {
         let path = Path::new("w.ron");
@@ -310,6 +314,10 @@ mod tests {
         let mut expected = before.clone();
         expected.game.tau = 0.7;
         expected.team.start = after.team.start.clone();
+        // The other methods' defaults follow tau (agent radius tau / 2, the CBF filter's
+        // safe distances tau and tau / 2), as they would had the file said 0.7.
+        expected.method_params = gamenav_method_params(0.7);
+        assert_eq!(after.method_params.cbf.robot_distance, 0.7);
         assert_eq!(format!("{expected:?}"), format!("{after:?}"));
         assert_ne!(
             format!("{:?}", before.team.start),
