@@ -210,9 +210,7 @@ fn png_map(
     let missing = |name: &str| {
         bad(
             field(name),
-            format!(
-                "missing: a map is `yaml: \"map.yaml\"` (map_server's file), or `image`, `resolution` and `origin`"
-            ),
+            "missing: a map is `yaml: \"map.yaml\"` (map_server's file), or `image`, `resolution` and `origin`",
         )
     };
     let Some(image) = image else {
