@@ -336,20 +336,13 @@ impl Controller for Hrvo {
     }
 
     fn decide(&self, obs: &Observation, _rng: &mut dyn rand::RngCore) -> Decision {
-        let to_goal = obs.goal - obs.position;
-        // Full speed at the goal; slower in the last step, so as to stop on it.
         let preferred =
-            to_goal * (self.max_speed / to_goal.norm().max(1e-12)).min(1.0 / self.control_period);
+            super::preferred_velocity(obs.position, obs.goal, self.max_speed, self.control_period);
         let vos = self.velocity_obstacles(obs, preferred);
-        let mut v = choose(preferred, self.max_speed, &vos);
-        if !crate::geom::finite(v) {
-            v = Vec2::zeros();
-        }
-        let speed = v.norm();
-        if speed > self.max_speed {
-            v *= self.max_speed / speed;
-        }
-        Decision::velocity(v)
+        Decision::velocity(super::clip_speed(
+            choose(preferred, self.max_speed, &vos),
+            self.max_speed,
+        ))
     }
 }
 

@@ -523,6 +523,33 @@ pub fn for_each_obstacle(
     }
 }
 
+/// `v` as a velocity target: zero if not finite, clipped to `max_speed`.
+pub fn clip_speed(mut v: Vec2, max_speed: f64) -> Vec2 {
+    if !crate::geom::finite(v) {
+        v = Vec2::zeros();
+    }
+    let speed = v.norm();
+    if speed > max_speed {
+        v *= max_speed / speed;
+    }
+    v
+}
+
+/// The velocity a robot at `position` prefers towards `goal`: full speed, slower in the
+/// last control period so as to stop on the goal.
+pub fn preferred_velocity(position: Vec2, goal: Vec2, max_speed: f64, control_period: f64) -> Vec2 {
+    let to_goal = goal - position;
+    to_goal * (max_speed / to_goal.norm().max(1e-12)).min(1.0 / control_period)
+}
+
+/// A random vector of length below `max` in a uniformly random direction, from `rng`
+/// (the direction drawn first): the small perturbation that breaks symmetric deadlocks.
+pub fn random_push(rng: &mut dyn rand::RngCore, max: f64) -> Vec2 {
+    let angle = rand::Rng::random_range(rng, 0.0..std::f64::consts::TAU);
+    let size = rand::Rng::random_range(rng, 0.0..max);
+    Vec2::new(angle.cos(), angle.sin()) * size
+}
+
 /// The velocity that reaches `strategy` from `position` in one control period, clipped to
 /// `max_speed`.
 pub fn velocity_towards(

@@ -134,15 +134,11 @@ impl Controller for Orca {
             .iter()
             .map(|s| Cow::Owned(polygon(s)))
             .collect();
-        let to_goal = obs.goal - obs.position;
-        // Full speed at the goal; slower in the last step, so as to stop on it.
         let mut preferred =
-            to_goal * (self.max_speed / to_goal.norm().max(1e-12)).min(1.0 / self.control_period);
+            super::preferred_velocity(obs.position, obs.goal, self.max_speed, self.control_period);
         // As RVO2's examples do, a tiny random perturbation (at most `perturbation` m/s, from
         // the robot's own stream) breaks perfect symmetries, in which ORCA deadlocks.
-        let angle = rand::Rng::random_range(rng, 0.0..std::f64::consts::TAU);
-        let size = rand::Rng::random_range(rng, 0.0..self.params.perturbation);
-        preferred += Vec2::new(angle.cos(), angle.sin()) * size;
+        preferred += super::random_push(rng, self.params.perturbation);
         let v = me.compute_avoiding_velocity(
             &neighbours,
             &obstacles,
@@ -155,15 +151,8 @@ impl Controller for Orca {
                 obstacle_time_horizon: self.params.obstacle_time_horizon as f32,
             },
         );
-        let mut velocity = Vec2::new(v.x as f64, v.y as f64);
         // f32 rounding may put |v| a hair above the limit; and never hand on a NaN.
-        if !crate::geom::finite(velocity) {
-            velocity = Vec2::zeros();
-        }
-        let speed = velocity.norm();
-        if speed > self.max_speed {
-            velocity *= self.max_speed / speed;
-        }
+        let velocity = super::clip_speed(Vec2::new(v.x as f64, v.y as f64), self.max_speed);
         // ORCA reports nothing beyond its velocity: it has no strategy point and no game.
         Decision::velocity(velocity)
     }

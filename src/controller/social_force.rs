@@ -143,19 +143,12 @@ impl Controller for SocialForce {
     fn decide(&self, obs: &Observation, rng: &mut dyn rand::RngCore) -> Decision {
         let mut a = self.acceleration(obs);
         if self.params.fluctuation > 0.0 {
-            let angle = rand::Rng::random_range(rng, 0.0..std::f64::consts::TAU);
-            let size = rand::Rng::random_range(rng, 0.0..self.params.fluctuation);
-            a += Vec2::new(angle.cos(), angle.sin()) * size;
+            a += super::random_push(rng, self.params.fluctuation);
         }
-        let mut v = obs.velocity + a * self.control_period;
-        if !crate::geom::finite(v) {
-            v = Vec2::zeros();
-        }
-        let speed = v.norm();
-        if speed > self.max_speed {
-            v *= self.max_speed / speed;
-        }
-        Decision::velocity(v)
+        Decision::velocity(super::clip_speed(
+            obs.velocity + a * self.control_period,
+            self.max_speed,
+        ))
     }
 }
 
