@@ -196,8 +196,9 @@ const PARALLEL_METRICS_FROM: usize = 500;
 pub use crate::geom::centroid;
 
 /// Obstacles from which the nearest-obstacle metric searches a BVH rather than checking
-/// each (the same answer).
-const NEAREST_OBSTACLE_TREE_FROM: usize = 64;
+/// each (the same answer): below it, checking each costs about as many instructions; the
+/// bench swarms (16 and 50 point obstacles) measure the step's cost with the tree.
+const NEAREST_OBSTACLE_TREE_FROM: usize = 16;
 
 /// [`nearest_obstacle`] through `tree`, a BVH over `obstacles`' boxes: the same minimum per
 /// robot (a box not holding the robot is searched only if nearer than the best so far, and a
