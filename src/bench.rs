@@ -292,9 +292,12 @@ pub fn peak_memory() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-/// Counts game and eigensolver iterations of a full run, and times it from its start to its
-/// end (the simulation's construction not included; observed last, so a recording's final
-/// flush is).
+/// Counts game and eigensolver iterations of a full run, and times its control steps: from
+/// the moment its initial frame has been shown to its end. The simulation's construction
+/// is not included, nor the measuring and showing of frame 0, which is part of it
+/// ([`crate::sim::Builder::run`] shows frame 0 before the first step, as `570e23b`'s
+/// `Simulation::with` measured it before its run began). Observed last, so a recording's
+/// final flush is included.
 #[derive(Default)]
 struct Counter {
     iterations: u64,
@@ -306,12 +309,11 @@ struct Counter {
 }
 
 impl Observer for Counter {
-    fn on_start(&mut self, _: &RunInfo) -> anyhow::Result<()> {
-        self.started = Some(Instant::now());
-        Ok(())
-    }
-
     fn on_frame(&mut self, _: &RunInfo, f: &crate::sim::Frame) -> anyhow::Result<Flow> {
+        if f.step == 0 {
+            // Frame 0 shown to every observer: the control steps begin.
+            self.started = Some(Instant::now());
+        }
         self.frames += 1;
         self.eigensolver += f.eigensolver_iterations as u64;
         self.decisions += f.decisions.len() as u64;
