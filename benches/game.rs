@@ -83,16 +83,24 @@ fn main() {
             for o in &grab.observations {
                 let d = controller.decide(o, &mut rng);
                 assert!(gamenav::geom::finite(d.velocity), "non-finite velocity");
-                let g = d.diagnostics::<GameDiagnostics>().unwrap();
-                assert_eq!(
-                    g.estimates.len(),
-                    if controller.keep_estimates {
-                        o.neighbours.len()
-                    } else {
-                        0
+                match d.diagnostics::<GameDiagnostics>() {
+                    Some(g) => {
+                        assert_eq!(
+                            g.estimates.len(),
+                            if controller.keep_estimates {
+                                o.neighbours.len()
+                            } else {
+                                0
+                            }
+                        );
+                        assert_eq!(g.nash_gap.is_some(), controller.measure_gap);
                     }
-                );
-                assert_eq!(g.nash_gap.is_some(), controller.measure_gap);
+                    // Without the gap and the estimates the game reports nothing.
+                    None => assert!(
+                        !controller.keep_estimates && !controller.measure_gap,
+                        "a game with diagnostics on left out its report"
+                    ),
+                }
                 std::hint::black_box(d);
             }
         }

@@ -4,7 +4,8 @@
 //! (a) physics only: the same rapier bodies and obstacles with constant velocity targets
 //! (straight at the goal), no sensing, controller or metrics; (b) the full headless
 //! simulation (sensing, every robot's decision, physics, every metric every control step),
-//! without the diagnostics that change no decision ([`Controller::diagnose_every`] 0);
+//! without the diagnostics that change no decision ([`Controller::diagnose_every`] 0: no
+//! Nash gap, no estimates, no game report);
 //! (c) the same with the game's diagnostics as `run` computes them by default (the Nash gap
 //! of every game, the estimates and the estimation error of every frame): their cost on
 //! its own; (d) the full simulation of (b) with a Rerun recording. The variants alternate,
@@ -474,11 +475,14 @@ impl Tally {
         let (wall, c) = full(world, method, steps, None, false)?;
         walls[1].push(wall);
         peaks[1] = peaks[1].max(peak_memory());
-        self.iterations = c.iterations as f64 / c.decisions.max(1) as f64;
         self.eigensolver = c.eigensolver as f64 / c.frames.max(1) as f64;
         reset_peak_memory();
-        walls[2].push(full(world, method, steps, None, true)?.0);
+        // The game's iterations from its reports, which only the diagnosed run has (the
+        // same decisions: the diagnostics never change one).
+        let (wall, c) = full(world, method, steps, None, true)?;
+        walls[2].push(wall);
         peaks[2] = peaks[2].max(peak_memory());
+        self.iterations = c.iterations as f64 / c.decisions.max(1) as f64;
         let path: PathBuf = scratch.join(format!(
             "bench_{n}_{}_{}_{}.rrd",
             method.name(),

@@ -166,8 +166,8 @@ pub trait Controller: Send + Sync {
     /// decisions) only at every `steps`-th control step: 1, the default, at every step.
     /// `eval --gap-every` calls it; the game measures its Nash gap at the steps
     /// [`Observation::step`] a multiple of `steps`. 0: none of them (the game then neither
-    /// measures its gap nor keeps its estimates). Controllers without such diagnostics
-    /// ignore it.
+    /// measures its gap nor keeps its estimates, and its decisions carry no report).
+    /// Controllers without such diagnostics ignore it.
     fn diagnose_every(&mut self, steps: u64) {
         let _ = steps;
     }

@@ -53,7 +53,8 @@ pub struct GameController {
     /// Whether the decisions carry the estimated neighbour strategies
     /// ([`GameDiagnostics::estimates`], one allocation per robot and step): the run's
     /// estimation error ([`crate::metrics::estimation`]) and the recorder's internals layer
-    /// are made from them. On by default.
+    /// are made from them. On by default. With neither this nor `measure_gap`, a decision
+    /// carries no [`GameDiagnostics`] at all (what [`Controller::diagnose_every`] 0 asks).
     pub keep_estimates: bool,
     /// Whether each game measures its Nash gap at its final strategies
     /// ([`GameDiagnostics::nash_gap`]: one more best response per neighbour). On by default.
@@ -100,11 +101,15 @@ impl Controller for GameController {
                 self.max_speed,
             ),
             strategy: Some(strategy),
-            report: Some(Box::new(diagnostics)),
+            // Without the gap and the estimates nothing is diagnosed, and the report (one
+            // allocation per robot and step, freed where the frame is shown) is left out.
+            report: (self.keep_estimates || self.measure_gap)
+                .then(|| Box::new(diagnostics) as Box<dyn super::Diagnostics>),
         }
     }
 
-    /// `steps` 0: neither the Nash gap nor the estimates (what only diagnostics need).
+    /// `steps` 0: neither the Nash gap nor the estimates (what only diagnostics need), and
+    /// so no report at all.
     fn diagnose_every(&mut self, steps: u64) {
         if steps == 0 {
             self.measure_gap = false;

@@ -365,3 +365,37 @@ fn a_group_of_obstacle_parts_is_weighed_once_at_its_nearest_point() {
     assert_ne!(decide(&grouped), decide(&ungrouped));
     assert_eq!(Game::new(&params, &ungrouped).obstacles_of.get(0).len(), 6);
 }
+
+#[test]
+fn without_diagnostics_the_decision_is_the_same_and_carries_no_report() {
+    // diagnose_every(0) (the bench's full step, the Python environments) leaves out the
+    // report, one allocation per robot and step; the decision itself does not change.
+    use rand::SeedableRng;
+    let obs = Observation {
+        position: v2(0.0, 0.0),
+        velocity: v2(0.3, 0.0),
+        neighbours: vec![v2(1.2, 0.4), v2(-0.8, 1.1)],
+        neighbour_velocities: vec![v2(0.0, 0.0), v2(0.1, -0.2)],
+        obstacles: vec![v2(0.9, -0.7)],
+        goal: v2(10.0, 2.0),
+        ..Default::default()
+    };
+    let shipped = GameController::new(GameParams::default(), 0.1, 1.0);
+    let mut quiet = shipped.clone();
+    quiet.diagnose_every(0);
+    let decide =
+        |c: &GameController| c.decide(&obs, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0));
+    let (loud, silent) = (decide(&shipped), decide(&quiet));
+    let g = loud
+        .diagnostics::<GameDiagnostics>()
+        .expect("a report by default");
+    assert_eq!(g.estimates.len(), 2);
+    assert!(g.nash_gap.is_some());
+    assert!(silent.report.is_none());
+    assert_eq!(loud.velocity, silent.velocity);
+    assert_eq!(loud.strategy, silent.strategy);
+    // Any diagnostic asked for brings the report back.
+    let mut gap_only = quiet.clone();
+    gap_only.measure_gap = true;
+    assert!(decide(&gap_only).diagnostics::<GameDiagnostics>().is_some());
+}
