@@ -377,6 +377,18 @@ pub fn circle(center: Vec2, radius: f64, segments: usize) -> Vec<Vec2> {
         .collect()
 }
 
+/// The indices of `points`, nearest to `origin` first (ties by index), each with its squared
+/// distance: the order in which sensors and controllers take their nearest k.
+pub fn nearest_first(origin: Vec2, points: &[Vec2]) -> Vec<(f64, usize)> {
+    let mut order: Vec<(f64, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(k, q)| ((q - origin).norm_squared(), k))
+        .collect();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    order
+}
+
 /// True if every component is finite.
 pub fn finite(v: Vec2) -> bool {
     v.x.is_finite() && v.y.is_finite()

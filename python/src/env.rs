@@ -57,13 +57,7 @@ impl EnvSpec {
         out[1] = g.y as f32;
         out[2] = obs.velocity.x as f32;
         out[3] = obs.velocity.y as f32;
-        let mut order: Vec<(f64, usize)> = obs
-            .neighbours
-            .iter()
-            .enumerate()
-            .map(|(j, q)| ((q - p).norm_squared(), j))
-            .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let order = gamenav::geom::nearest_first(p, &obs.neighbours);
         for (slot, &(_, j)) in order.iter().take(self.k_neighbours).enumerate() {
             let d = obs.neighbours[j] - p;
             let v = obs.neighbour_velocities[j] - obs.velocity;
@@ -71,13 +65,7 @@ impl EnvSpec {
             o.copy_from_slice(&[d.x as f32, d.y as f32, v.x as f32, v.y as f32, 1.0]);
         }
         let base = 4 + 5 * self.k_neighbours;
-        let mut order: Vec<(f64, usize)> = obs
-            .obstacles
-            .iter()
-            .enumerate()
-            .map(|(j, q)| ((q - p).norm_squared(), j))
-            .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let order = gamenav::geom::nearest_first(p, &obs.obstacles);
         for (slot, &(_, j)) in order.iter().take(self.k_obstacles).enumerate() {
             let d = obs.obstacles[j] - p;
             let o = &mut out[base + 3 * slot..base + 3 * slot + 3];

@@ -288,13 +288,7 @@ impl Hrvo {
     pub fn velocity_obstacles(&self, obs: &Observation, preferred: Vec2) -> Vec<VelocityObstacle> {
         let p = obs.position;
         let r = self.params.radius;
-        let mut near: Vec<(f64, usize)> = obs
-            .neighbours
-            .iter()
-            .enumerate()
-            .map(|(k, q)| ((q - p).norm_squared(), k))
-            .collect();
-        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut near = crate::geom::nearest_first(p, &obs.neighbours);
         near.truncate(self.params.max_neighbours);
         let mut vos: Vec<(f64, VelocityObstacle)> = near
             .iter()
