@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::map::{Grid, MAX_CELLS};
+use super::map::{Grid, MAX_CELLS, MapError};
 
 /// map_server's interpretation of the image.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -78,11 +78,9 @@ impl Occupancy {
 /// Why a map_server map could not be read: the file, and where in it.
 #[derive(Debug, thiserror::Error)]
 pub enum MapServerError {
-    #[error("cannot read {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    /// A file that cannot be read, or an image too large: as for a PNG map.
+    #[error(transparent)]
+    Map(#[from] MapError),
     /// The YAML file at `line` (1-based, 0 when unknown), its `field`.
     #[error("{}", at(path, *line, field.as_deref(), message))]
     Yaml {
@@ -93,13 +91,6 @@ pub enum MapServerError {
     },
     #[error("{path}: not an image map_server reads (PGM or PNG): {message}")]
     Decode { path: PathBuf, message: String },
-    #[error("{path} has {width} x {height} = {cells} cells: at most {MAX_CELLS} are accepted")]
-    TooLarge {
-        path: PathBuf,
-        width: u32,
-        height: u32,
-        cells: u64,
-    },
 }
 
 fn at(path: &Path, line: usize, field: Option<&str>, message: &str) -> String {
@@ -125,14 +116,6 @@ struct Raw {
     free_thresh: f64,
     #[serde(default)]
     mode: Option<String>,
-}
-
-/// The bytes of the file at `path`.
-pub fn read_bytes(path: &Path) -> Result<Vec<u8>, MapServerError> {
-    std::fs::read(path).map_err(|source| MapServerError::Io {
-        path: path.to_owned(),
-        source,
-    })
 }
 
 /// Parses and checks the YAML `text` of the file at `path`.
@@ -265,12 +248,13 @@ pub fn occupancy(path: &Path, bytes: &[u8], yaml: &MapYaml) -> Result<Occupancy,
     let (width, height) = reader()?.into_dimensions().map_err(decode)?;
     let cells = width as u64 * height as u64;
     if cells > MAX_CELLS {
-        return Err(MapServerError::TooLarge {
+        return Err(MapError::TooLarge {
             path: path.to_owned(),
             width,
             height,
             cells,
-        });
+        }
+        .into());
     }
     let img = reader()?.decode().map_err(decode)?;
     let has_alpha = img.color().has_alpha();
@@ -437,10 +421,10 @@ mod tests {
         assert!(
             matches!(
                 e,
-                MapServerError::TooLarge {
+                MapServerError::Map(MapError::TooLarge {
                     cells: 6_000_000,
                     ..
-                }
+                })
             ),
             "{e}"
         );

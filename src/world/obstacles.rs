@@ -254,9 +254,10 @@ fn map_server(
 ) -> Check<MapRead> {
     use super::map_server as ms;
     let err = |e: ms::MapServerError| (field.to_owned(), e.to_string());
-    let text = ms::read_bytes(path).map_err(err)?;
+    let read = |p: &Path| super::map::read_bytes(p).map_err(|e| err(e.into()));
+    let text = read(path)?;
     let yaml = ms::parse_yaml(path, &String::from_utf8_lossy(&text)).map_err(err)?;
-    let bytes = ms::read_bytes(&yaml.image).map_err(err)?;
+    let bytes = read(&yaml.image)?;
     let occupancy = ms::occupancy(&yaml.image, &bytes, &yaml).map_err(err)?;
     files.push(FileRead {
         hash: crate::files::Fnv1a::of(&text),
